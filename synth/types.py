@@ -1,0 +1,226 @@
+"""The types passed between stages (DESIGN section 3), each saveable and loadable.
+
+``Utterance -> Word -> Syllable -> phones`` (front end), ``Timeline`` (timing), ``Trajectories``
+(trajectory rules), ``Shapes`` (tongue model and collision) and ``EpgFrames`` (virtual EPG).
+Phones are IPA strings from the phone set in ``rules/phones.txt`` (see :mod:`synth.phoneset`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+PARAMETERS: tuple[str, ...] = ("JH", "TB", "TD", "TT", "TA", "TW")
+"""The six articulatory parameters in their fixed column order."""
+
+FRAME_RATE_HZ = 100.0
+"""Frame rate of trajectories, shapes and EPG frames."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Front end
+
+
+@dataclass
+class Syllable:
+    """One syllable: its phones in order and its stress."""
+
+    phones: list[str]
+    """IPA symbols from the phone set, ``ː`` marking length."""
+    stress: int = 0
+    """0 unstressed, 1 primary, 2 secondary."""
+
+
+@dataclass
+class Word:
+    """One word of the utterance as spoken (after normalisation)."""
+
+    text: str
+    """Orthography (lower-cased, normalised: ``"tjugo"`` for ``"20"``)."""
+    syllables: list[Syllable]
+    accent: int | None = None
+    """Swedish word accent 1 or 2; ``None`` for unstressed function words."""
+    source: str = ""
+    """Where the pronunciation came from: ``lexicon``, ``user``, ``espeak`` (repaired), ``rules``."""
+    span: tuple[int, int] | None = None
+    """Character offsets [start, end) of the word in the input text, when known."""
+
+    @property
+    def phones(self) -> list[str]:
+        """All phones of the word in order."""
+        return [p for s in self.syllables for p in s.phones]
+
+
+@dataclass
+class Utterance:
+    """Words -> syllables -> phones with stress, quantity and accent; phrases as word ranges."""
+
+    text: str
+    words: list[Word]
+    phrases: list[tuple[int, int]] = field(default_factory=list)
+    """Half-open word index ranges [first, end) of the phrases, in order, covering all words."""
+
+    def to_dict(self) -> dict:
+        """The documented JSON form (README, 'phonemes --format json')."""
+        return {
+            "text": self.text,
+            "words": [
+                {
+                    "text": w.text,
+                    "accent": w.accent,
+                    "source": w.source,
+                    **({"span": list(w.span)} if w.span is not None else {}),
+                    "syllables": [{"stress": s.stress, "phones": list(s.phones)} for s in w.syllables],
+                }
+                for w in self.words
+            ],
+            "phrases": [list(p) for p in self.phrases],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Utterance":
+        words = [
+            Word(
+                text=w["text"],
+                accent=w.get("accent"),
+                source=w.get("source", ""),
+                span=tuple(w["span"]) if w.get("span") is not None else None,
+                syllables=[Syllable(phones=list(s["phones"]), stress=int(s.get("stress", 0))) for s in w["syllables"]],
+            )
+            for w in data["words"]
+        ]
+        phrases = [tuple(p) for p in data.get("phrases", [[0, len(words)]] if words else [])]
+        return cls(text=data.get("text", ""), words=words, phrases=phrases)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), ensure_ascii=False, indent=1)
+
+    @classmethod
+    def from_json(cls, text: str) -> "Utterance":
+        return cls.from_dict(json.loads(text))
+
+
+# --------------------------------------------------------------------------------------------------
+# Timing
+
+
+@dataclass
+class TimedPhone:
+    """One phone (or pause ``_``) with its interval in seconds."""
+
+    phone: str
+    start: float
+    end: float
+    word: int | None = None
+    """Index into ``Timeline.words``; ``None`` for pauses."""
+    syllable: int | None = None
+    """Index into ``Timeline.syllables`` (global over the utterance); ``None`` for pauses."""
+
+    @property
+    def duration_s(self) -> float:
+        return self.end - self.start
+
+
+@dataclass
+class TimedSyllable:
+    start: float
+    end: float
+    word: int
+    stress: int = 0
+
+
+@dataclass
+class TimedWord:
+    text: str
+    start: float
+    end: float
+    accent: int | None = None
+
+
+@dataclass
+class Timeline:
+    """Phones and pauses with start/end times (s), keeping syllable and word links.
+
+    Phones are contiguous and in order; pauses have ``phone == "_"``.
+    """
+
+    phones: list[TimedPhone]
+    words: list[TimedWord] = field(default_factory=list)
+    syllables: list[TimedSyllable] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        return self.phones[-1].end if self.phones else 0.0
+
+    def to_dict(self) -> dict:
+        """The documented JSON form (README, 'timeline --format json')."""
+        return {
+            "phones": [asdict(p) for p in self.phones],
+            "words": [asdict(w) for w in self.words],
+            "syllables": [asdict(s) for s in self.syllables],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Timeline":
+        return cls(
+            phones=[TimedPhone(**p) for p in data["phones"]],
+            words=[TimedWord(**w) for w in data.get("words", [])],
+            syllables=[TimedSyllable(**s) for s in data.get("syllables", [])],
+        )
+
+
+# --------------------------------------------------------------------------------------------------
+# Trajectories, shapes, EPG
+
+
+@dataclass
+class Trajectories:
+    """Articulatory parameter activations over time.
+
+    ``values`` [shape=(n_frames, 6)] in [-1, 1], columns in :data:`PARAMETERS` order;
+    ``times_s`` [shape=(n_frames,)] in seconds, normally at :data:`FRAME_RATE_HZ`.
+    ``provenance`` lists the targets that shaped the curves: dicts with at least ``phone`` (index
+    into the timeline), ``parameter``, ``time_s``, ``value`` and ``rule`` (``file:line`` or name).
+    """
+
+    times_s: np.ndarray
+    values: np.ndarray
+    provenance: list[dict] = field(default_factory=list)
+    timeline: Timeline | None = None
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.values.shape[0])
+
+    def column(self, parameter: str) -> np.ndarray:
+        """One parameter's track [shape=(n_frames,)]."""
+        return self.values[:, PARAMETERS.index(parameter)]
+
+
+@dataclass
+class Shapes:
+    """Tongue surface per frame, as planned (Eq. 1) and as corrected (collisions resolved).
+
+    ``vertices`` [shape=(n_frames, 420, 3)] mm, corrected; ``planned`` the same before correction;
+    ``jaw_rotation`` [shape=(n_frames, 3, 3)] and ``jaw_translation`` [shape=(n_frames, 3)] mm map the
+    jaw's rest coordinates to its position in each frame: ``p' = R @ p + t``.
+    """
+
+    times_s: np.ndarray
+    vertices: np.ndarray
+    jaw_rotation: np.ndarray
+    jaw_translation: np.ndarray
+    planned: np.ndarray | None = None
+
+
+@dataclass
+class EpgFrames:
+    """Virtual EPG: ``contacts`` [shape=(n_frames, 62)] bool in electrode order (row 1 front first),
+    ``cog`` and ``lat`` [shape=(n_frames,)] (Eqs. 9 and 10; NaN where there is no contact)."""
+
+    times_s: np.ndarray
+    contacts: np.ndarray
+    cog: np.ndarray
+    lat: np.ndarray
