@@ -1,0 +1,186 @@
+"""Virtual electropalatography (paper section 5; DESIGN section 10).
+
+62 electrodes of a Reading palate lie on the model's palate surface: row 1 (alveolar, 6 electrodes,
+columns 2-7) to row 8 (back of the hard palate, 8 electrodes); column 1 is the speaker's left.
+An electrode is **in contact** when the tongue surface point closest to it (the nearest tongue
+vertex of the upper surface, if within ``REACH_MM`` = 3.5 mm, about half the tongue mesh's vertex
+spacing plus a margin) touches or has passed the palate surface: its vertical gap to the
+triangulated boundary ``B_p`` is at most ``tolerance_mm`` (the model file's
+``epg_contact_tolerance_mm``, 0.5 mm by default: corrected vertices lie on the boundary, and a vertex
+within half a millimetre of it presses the electrode through the tongue's soft surface).
+
+The nearest vertex is searched among a short candidate list per electrode (the vertices that were
+nearest to it for any of a few thousand seeded shapes over the parameter ranges, plus their mesh
+neighbours), computed once per model and cached, so all frames cost 62 x K distances each.
+
+Indices (Eq. 9 and 10): ``COG = sum_r (9 - r) R_r / sum_r R_r`` (8 = front row), ``LAT = (C5+..+C8 -
+(C1+..+C4)) / (C1+..+C8)`` (positive = more contact on the speaker's right); NaN without contact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synth.collision import surface_height
+from synth.errors import IntraoralError
+from synth.types import EpgFrames, Shapes
+
+DEFAULT_TOLERANCE_MM = 0.5
+CANDIDATE_GAP_MM = 2.0
+REACH_MM = 3.5
+"""An electrode whose nearest tongue vertex is farther than this is not covered by the tongue."""
+N_ELECTRODES = 62
+CANDIDATE_SAMPLES = 3000
+
+
+def _upper_surface(model) -> np.ndarray:
+    """Indices of the tongue's upper surface vertices (not the underside of planes 16-20)."""
+    return np.nonzero(~np.asarray(model.underside, bool))[0]
+
+
+def electrode_candidates(model) -> np.ndarray:
+    """Candidate vertex indices [shape=(62, K)] per electrode (stored in the model file, else
+    computed once and cached on the model).
+
+    The candidates of an electrode are the upper-surface vertices that came within
+    :data:`REACH_MM` of it as its nearest vertex in seeded sample shapes over the parameter ranges
+    (the rest position, every corner of the parameter box and random vectors) while within
+    ``CANDIDATE_GAP_MM`` of the palate: only such a vertex can make a contact, so a vertex that is
+    never near the palate there need not be searched.
+    """
+    stored = getattr(model, "electrode_candidates", None)
+    if stored is not None:
+        return np.asarray(stored, np.intp)
+    cache = model.__dict__.setdefault("_epg_cache", {})
+    if "candidates" in cache:
+        return cache["candidates"]
+    from synth.collision import resolve_collisions
+    from synth.model import deform
+
+    upper = _upper_surface(model)
+    rng = np.random.default_rng(20030101)
+    lo, hi = model.parameter_ranges[:, 0], model.parameter_ranges[:, 1]
+    acts = rng.uniform(lo, hi, size=(CANDIDATE_SAMPLES, 6))
+    corners = np.array(np.meshgrid(*[[a, 0.0, b] for a, b in zip(lo, hi)], indexing="ij")).reshape(6, -1).T
+    acts = np.vstack([np.zeros((1, 6)), corners, acts])
+    electrodes = np.asarray(model.electrodes, float)
+    nearest_sets = [set() for _ in range(N_ELECTRODES)]
+    for start in range(0, len(acts), 100):
+        shapes = resolve_collisions(model, deform(model, acts[start:start + 100]))
+        v = shapes.vertices[:, upper]
+        d2 = ((v[:, None, :, :] - electrodes[None, :, None, :]) ** 2).sum(-1)  # (n, 62, U)
+        best = np.argmin(d2, axis=2)
+        near = upper[best]
+        nv = shapes.vertices[np.arange(len(near))[:, None], near]
+        gap = surface_height(model.palate_grid_x, model.palate_grid_y, model.palate_grid_z,
+                             nv[..., 0], nv[..., 1]) - nv[..., 2]
+        close = ((np.take_along_axis(d2, best[..., None], axis=2)[..., 0] <= (REACH_MM + 0.5) ** 2)
+                 & (np.nan_to_num(gap, nan=np.inf) <= CANDIDATE_GAP_MM))
+        for e in range(N_ELECTRODES):
+            nearest_sets[e].update(np.unique(near[close[:, e], e]).tolist())
+    faces = np.asarray(model.faces)
+    neighbours = [set() for _ in range(model.n_vertices)]
+    for a, b, c in faces:
+        neighbours[a].update((b, c)), neighbours[b].update((a, c)), neighbours[c].update((a, b))
+    is_upper = np.zeros(model.n_vertices, bool)
+    is_upper[upper] = True
+    lists = []
+    for e in range(N_ELECTRODES):
+        s = set(nearest_sets[e])
+        if not s:  # never reached: the rest position's nearest vertex keeps the array rectangular
+            rest = model.rest_vertices[upper]
+            s = {int(upper[np.argmin(((rest - electrodes[e]) ** 2).sum(1))])}
+        lists.append(sorted(s))
+    k = max(len(x) for x in lists)
+    cand = np.array([x + [x[-1]] * (k - len(x)) for x in lists], dtype=np.intp)
+    cache["candidates"] = cand
+    return cand
+
+
+def contact_tolerance_mm(model) -> float:
+    return float(getattr(model, "metadata", {}).get("epg_contact_tolerance_mm", DEFAULT_TOLERANCE_MM))
+
+
+def virtual_epg(model, shapes: Shapes, *, tolerance_mm: float | None = None,
+                search: str = "candidates") -> EpgFrames:
+    """Contact patterns [shape=(n, 62)] bool, COG and LAT [shape=(n,)] for corrected ``shapes``.
+
+    ``search="all"`` looks for each electrode's nearest vertex among the whole upper surface (slow,
+    for checking the candidate lists).
+    """
+    verts = np.asarray(shapes.vertices, float)
+    if verts.ndim != 3 or verts.shape[1:] != (model.n_vertices, 3):
+        raise IntraoralError(f"shapes: expected vertices of shape (n, {model.n_vertices}, 3), got {verts.shape}")
+    tol = contact_tolerance_mm(model) if tolerance_mm is None else float(tolerance_mm)
+    if search == "all":
+        cand = np.tile(_upper_surface(model), (N_ELECTRODES, 1))
+    else:
+        cand = electrode_candidates(model)  # (62, K)
+    n = verts.shape[0]
+    k = cand.shape[1]
+    flat = cand.reshape(-1)
+    # All candidates of all electrodes in one gather per frame block: (n, 62, K) distances.
+    sub = verts[:, flat].astype(np.float32).reshape(n, N_ELECTRODES, k, 3)
+    sub -= np.asarray(model.electrodes, np.float32)[None, :, None, :]
+    d2 = np.einsum("nekc,nekc->nek", sub, sub)
+    best = np.argmin(d2, axis=2)
+    best_d2 = np.take_along_axis(d2, best[..., None], axis=2)[..., 0]
+    best_v = cand[np.arange(N_ELECTRODES)[None, :], best]
+    near = verts[np.arange(n)[:, None], best_v]
+    nx, ny, nz = near[..., 0], near[..., 1], near[..., 2]
+    h = surface_height(model.palate_grid_x, model.palate_grid_y, model.palate_grid_z, nx, ny)
+    gap = h - nz
+    contacts = (np.nan_to_num(gap, nan=np.inf) <= tol) & (best_d2 <= REACH_MM ** 2)
+    cog, lat = contact_indices(model, contacts)
+    times = np.asarray(shapes.times_s, float) if shapes.times_s is not None else np.arange(n) / 100.0
+    return EpgFrames(times_s=times, contacts=contacts, cog=cog, lat=lat)
+
+
+def contact_indices(model, contacts) -> tuple[np.ndarray, np.ndarray]:
+    """COG (Eq. 9) and LAT (Eq. 10) [shape=(n,)] for ``contacts`` [shape=(n, 62)]; NaN without contact."""
+    c = np.atleast_2d(np.asarray(contacts, bool)).astype(float)
+    rows = np.asarray(model.electrode_rows)
+    cols = np.asarray(model.electrode_columns)
+    total = c.sum(axis=1)
+    row_weight = (9 - rows).astype(float)  # row 1 -> 8, row 8 -> 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cog = (c @ row_weight) / total
+        side = np.where(cols >= 5, 1.0, -1.0)
+        lat = (c @ side) / total
+    cog = np.where(total > 0, cog, np.nan)
+    lat = np.where(total > 0, lat, np.nan)
+    return cog, lat
+
+
+def pattern_rows(contacts, rows=None, columns=None) -> list[str]:
+    """Eight strings of eight characters (row 1 first): '1' contact, '0' none, '.' no electrode.
+
+    ``contacts`` [shape=(62,)] in the Reading order (row 1 columns 2-7, then rows 2-8 columns 1-8)
+    unless ``rows``/``columns`` give each electrode's place.
+    """
+    c = np.asarray(contacts, bool).reshape(-1)
+    if c.shape != (N_ELECTRODES,):
+        raise IntraoralError(f"contacts: expected 62 electrodes, got {c.shape[0]}")
+    if rows is None or columns is None:
+        rows = [1] * 6 + [r for r in range(2, 9) for _ in range(8)]
+        columns = list(range(2, 8)) + [col for _ in range(2, 9) for col in range(1, 9)]
+    grid = [["."] * 8 for _ in range(8)]
+    for value, r, col in zip(c, rows, columns):
+        grid[int(r) - 1][int(col) - 1] = "1" if value else "0"
+    return ["".join(row) for row in grid]
+
+
+def epg_frames_to_json(epg: EpgFrames, model=None, timeline=None) -> dict:
+    """The documented JSON form: ``frames`` (time, pattern, cog, lat) and ``phones`` intervals."""
+    rows = getattr(model, "electrode_rows", None)
+    cols = getattr(model, "electrode_columns", None)
+    frames = []
+    for t, c, g, l in zip(epg.times_s, epg.contacts, epg.cog, epg.lat):
+        frames.append({"time": round(float(t), 4), "pattern": pattern_rows(c, rows, cols),
+                       "cog": None if np.isnan(g) else round(float(g), 4),
+                       "lat": None if np.isnan(l) else round(float(l), 4)})
+    out = {"electrodes": N_ELECTRODES, "frames": frames}
+    if timeline is not None:
+        out["phones"] = [{"phone": p.phone, "start": round(p.start, 4), "end": round(p.end, 4)}
+                         for p in timeline.phones]
+    return out
