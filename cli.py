@@ -141,15 +141,70 @@ def register_render(sub, parent) -> None:
 # The whole job: synth, demo
 
 
+def add_video_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options shared by every command that writes a video."""
+    parser.add_argument("--view", default="sagittal", help="sagittal (default), three-quarter or palate")
+    parser.add_argument("--size", default="640x480", metavar="WxH", help="frame size in pixels (default 640x480)")
+    parser.add_argument("--fps", type=float, default=50.0, help="video frames per second (default 50)")
+    parser.add_argument("--background", default=None, metavar="COLOR", help="background colour, e.g. white or #202830")
+    parser.add_argument("--no-msaa", action="store_true", help="turn antialiasing off (faster)")
+    parser.add_argument("--frames", metavar="DIR", help="also write every frame as a PNG into DIR")
+    parser.add_argument("--model", metavar="FILE", help="tongue model file (default: the shipped speaker)")
+
+
+def video_options(args) -> dict:
+    """The keyword options of :meth:`synth.pipeline.Result.write_video` from parsed arguments."""
+    return {"view": args.view, "size": args.size, "fps": args.fps, "background": args.background,
+            "msaa": 0 if args.no_msaa else 4, "frames_dir": args.frames,
+            "progress": not getattr(args, "quiet", False)}
+
+
 def register_synth(sub, parent) -> None:
-    p = sub.add_parser("demo", parents=[parent], help=f"run the built-in demo on {DEMO_TEXT!r}")
+    p = sub.add_parser("synth", parents=[parent],
+                       help="Swedish text (or timing + audio) -> MP4 of the tongue inside the mouth with audio")
+    add_text_arguments(p, required=False)
+    p.add_argument("--timing", metavar="FILE", help="phone timing (.TextGrid, .pho, .json) instead of text")
+    p.add_argument("--audio", metavar="FILE", help="audio (WAV/FLAC) to go with --timing")
+    p.add_argument("--voice", choices=("formant", "espeak"), default="formant", help="voice for text input")
+    p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast)")
+    p.add_argument("-o", "--output", metavar="FILE.mp4", required=True)
+    add_video_arguments(p)
+    p.set_defaults(run=run_synth)
+
+    p = sub.add_parser("demo", parents=[parent], help=f"synthesise the built-in sentence {DEMO_TEXT!r} to an MP4")
+    p.add_argument("-o", "--output", metavar="FILE.mp4", default="demo.mp4", help="default demo.mp4")
     p.set_defaults(run=run_demo)
 
 
-def run_demo(args) -> int:
-    from synth.frontend import analyse, format_utterance
+def run_synth(args) -> int:
+    from synth import pipeline
 
-    sys.stdout.write(format_utterance(analyse(DEMO_TEXT)))
+    text = read_text_argument(args)
+    if args.timing is not None:
+        if text is not None:
+            raise IntraoralError("give either TEXT or --timing (with --audio), not both")
+        result = pipeline.result_from_files(args.timing, args.audio, model=args.model)
+    elif args.audio is not None:
+        raise IntraoralError("--audio needs --timing FILE (the phone timing of that audio)")
+    elif text is None:
+        raise IntraoralError("no input: pass TEXT, '-', --text-file FILE, or --timing FILE --audio FILE")
+    else:
+        result = pipeline.synthesise(text, user_lexicons=args.lexicon, rate=args.rate, voice=args.voice,
+                                     model=args.model)
+    result.write_video(args.output, **video_options(args))
+    info(args, f"wrote {args.output} ({result.duration_s:.2f} s)")
+    return 0
+
+
+def run_demo(args) -> int:
+    from synth import pipeline
+    from synth.frontend import format_utterance
+
+    result = pipeline.synthesise(DEMO_TEXT)
+    sys.stdout.write(format_utterance(result.utterance))
+    result.write_video(args.output, view="sagittal", size="640x480", fps=50.0,
+                       progress=not getattr(args, "quiet", False))
+    info(args, f"wrote {args.output} ({result.duration_s:.2f} s of {DEMO_TEXT!r})")
     return 0
 
 

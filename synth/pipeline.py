@@ -1,0 +1,179 @@
+"""The whole job in one place: the order of the stages, as in DESIGN.md's data-flow picture.
+
+    text ─frontend─> Utterance ─timing─> Timeline ─trajectory─> Trajectories
+    Trajectories ─model─> Shapes ─collision─> Shapes ─epg─> EPG frames
+    Timeline ─audio─> waveform
+
+The order matters: audio and picture both come from the one Timeline, so they cannot drift; the
+collision stage must run before EPG because contacts are read off the corrected surface.
+Rendering lives in :mod:`render` (``synth`` never imports moderngl); :meth:`Result.write_video`
+reaches it lazily.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from synth.errors import IntraoralError
+from synth.types import FRAME_RATE_HZ, EpgFrames, Shapes, Timeline, Trajectories, Utterance
+
+VOICES = ("formant", "espeak")
+DEFAULT_SAMPLE_RATE_HZ = 22050
+AUDIO_TIMING_TOLERANCE = 0.05
+"""Largest relative disagreement allowed between external audio and its timing file."""
+
+
+@dataclass
+class Result:
+    """Everything one synthesis produced, each stage's output kept for inspection.
+
+    ``audio`` [shape=(n_samples,)] float32 at ``sample_rate`` Hz, or ``None`` for a silent result.
+    """
+
+    trajectories: Trajectories
+    shapes: Shapes
+    epg: EpgFrames
+    model: object
+    timeline: Timeline | None = None
+    utterance: Utterance | None = None
+    audio: np.ndarray | None = None
+    sample_rate: int | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the result in seconds: the audio's when there is audio, else the timeline's."""
+        if self.audio is not None and self.sample_rate:
+            return len(self.audio) / float(self.sample_rate)
+        if self.timeline is not None and self.timeline.phones:
+            return self.timeline.duration_s
+        return self.trajectories.n_frames / FRAME_RATE_HZ
+
+    def write_video(self, path: str | os.PathLike, **options) -> None:
+        """Render the tongue inside the mouth with the audio to an MP4 (H.264 + AAC) at ``path``.
+
+        Options are those of :func:`render.video.write_result_video` (view, size, fps, msaa,
+        background, progress, frames_dir).
+        """
+        from render.video import write_result_video
+
+        write_result_video(self, path, **options)
+
+
+def _load_model(model):
+    from synth.model import load_model
+
+    if model is None or isinstance(model, (str, os.PathLike)):
+        return load_model(model)
+    return model
+
+
+def synthesise(text: str, *, user_lexicons: Sequence[str | os.PathLike] = (), rate: float = 1.0,
+               voice: str = "formant", model=None, sample_rate: int = DEFAULT_SAMPLE_RATE_HZ,
+               collisions: str = "grid") -> Result:
+    """Swedish text -> :class:`Result` (utterance, timeline, trajectories, shapes, EPG and audio).
+
+    ``rate`` scales the speaking rate (2 = twice as fast); ``voice`` is ``formant`` (built in) or
+    ``espeak`` (espeak-ng's own voice, whose phone events then become the timeline); ``model`` is a
+    TongueModel, a model file path, or ``None`` for the shipped speaker.
+    """
+    from synth.frontend import analyse
+
+    if voice not in VOICES:
+        raise IntraoralError(f"unknown voice {voice!r}: expected one of {', '.join(VOICES)}")
+    if not rate > 0:
+        raise IntraoralError(f"--rate must be a positive number, got {rate}")
+    utterance = analyse(text, user_lexicons=user_lexicons)
+    if voice == "espeak":
+        from synth.espeak_voice import espeak_voice
+
+        audio, sample_rate, timeline = espeak_voice(text)
+    else:
+        from synth.audio import formant_voice
+        from synth.timing import build_timeline
+
+        timeline = build_timeline(utterance, rate=rate)
+        audio = formant_voice(timeline, sample_rate=sample_rate)
+    result = result_from_timeline(timeline, audio, sample_rate, model=model, collisions=collisions)
+    result.utterance = utterance
+    return result
+
+
+def result_from_timeline(timeline: Timeline, audio: np.ndarray | None = None, sample_rate: int | None = None,
+                         *, model=None, collisions: str = "grid") -> Result:
+    """Timed phones (e.g. another TTS's TextGrid) plus optional audio -> :class:`Result`.
+
+    When audio is given its length is the result's length: it must agree with the timeline's
+    duration within 5 %, and the trajectories are extended (holding the last frame) or cut to it.
+    """
+    from synth.trajectory import build_trajectories
+
+    if audio is not None:
+        check_audio_matches_timing(len(audio) / float(sample_rate), timeline.duration_s)
+    trajectories = build_trajectories(timeline)
+    trajectories.timeline = timeline
+    result = result_from_trajectories(trajectories, audio, sample_rate, model=model, collisions=collisions)
+    result.timeline = timeline
+    return result
+
+
+def result_from_trajectories(trajectories: Trajectories, audio: np.ndarray | None = None,
+                             sample_rate: int | None = None, *, model=None, collisions: str = "grid") -> Result:
+    """Articulatory trajectories (e.g. a CSV) plus optional audio -> :class:`Result`."""
+    from synth.collision import resolve_collisions
+    from synth.epg import virtual_epg
+    from synth.model import deform
+
+    model = _load_model(model)
+    if audio is not None:
+        if not sample_rate or sample_rate <= 0:
+            raise IntraoralError("audio given without a valid sample rate")
+        trajectories = fit_to_duration(trajectories, len(audio) / float(sample_rate))
+    shapes = resolve_collisions(model, deform(model, trajectories.values), method=collisions)
+    shapes.times_s = trajectories.times_s
+    epg = virtual_epg(model, shapes)
+    return Result(trajectories=trajectories, shapes=shapes, epg=epg, model=model,
+                  timeline=trajectories.timeline, audio=audio, sample_rate=sample_rate)
+
+
+def check_audio_matches_timing(audio_s: float, timing_s: float, tolerance: float = AUDIO_TIMING_TOLERANCE) -> None:
+    """Raise :class:`IntraoralError` when audio and timing lengths (s) differ by more than ``tolerance``."""
+    if timing_s <= 0:
+        raise IntraoralError("the timing has no phones (zero duration)")
+    if audio_s <= 0:
+        raise IntraoralError("the audio is empty (zero samples)")
+    if abs(audio_s - timing_s) > tolerance * timing_s:
+        raise IntraoralError(f"audio lasts {audio_s:.3f} s but the timing {timing_s:.3f} s: they differ by more "
+                             f"than {tolerance:.0%}; is it the right pair of files?")
+
+
+def fit_to_duration(trajectories: Trajectories, duration_s: float) -> Trajectories:
+    """Trajectories covering exactly ``duration_s`` at 100 Hz: extra frames hold the last value."""
+    n_frames = max(1, int(round(duration_s * FRAME_RATE_HZ)))
+    values = trajectories.values
+    if values.shape[0] >= n_frames:
+        values = values[:n_frames]
+    else:
+        hold = np.repeat(values[-1:], n_frames - values.shape[0], axis=0)
+        values = np.concatenate([values, hold], axis=0)
+    times = np.arange(n_frames) / FRAME_RATE_HZ
+    return Trajectories(times_s=times, values=values, provenance=trajectories.provenance,
+                        timeline=trajectories.timeline)
+
+
+def result_from_files(timing_path: str | os.PathLike, audio_path: str | os.PathLike | None = None, *,
+                      model=None, collisions: str = "grid") -> Result:
+    """An integrator's own TTS output: phone timing file (+ optional WAV/FLAC) -> :class:`Result`."""
+    from synth.formats import read_timeline
+
+    timeline = read_timeline(timing_path)
+    audio = sample_rate = None
+    if audio_path is not None:
+        from synth.audio import read_audio
+
+        audio, sample_rate = read_audio(audio_path)
+    return result_from_timeline(timeline, audio, sample_rate, model=model, collisions=collisions)
