@@ -109,6 +109,24 @@ def register_timing(sub, parent) -> None:
 # Tongue model: model build/info, epg
 
 
+def register_formats(sub, parent) -> None:
+    p = sub.add_parser("convert", parents=[parent],
+                       help="convert a timeline (.json/.TextGrid/.pho) or trajectories (.csv/.json/.npz) file")
+    p.add_argument("input", metavar="INPUT", help="timeline or trajectory file (type from the extension)")
+    p.add_argument("-o", "--output", metavar="OUTPUT", required=True, help="output file (type from the extension)")
+    p.add_argument("--format", choices=("json", "textgrid", "textgrid-short", "pho"), default=None,
+                   help="timeline output format (default: from OUTPUT's extension)")
+    p.set_defaults(run=run_convert)
+
+
+def run_convert(args) -> int:
+    from synth.formats import convert_file
+
+    kind = convert_file(args.input, args.output, fmt=args.format)
+    info(args, f"wrote {kind} to {args.output}")
+    return 0
+
+
 def register_model(sub, parent) -> None:
     return None
 
@@ -219,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[parent],
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for register in (register_frontend, register_timing, register_model, register_fit,
+    for register in (register_frontend, register_timing, register_formats, register_model, register_fit,
                      register_audio, register_render, register_synth):
         register(sub, parent)
     return parser

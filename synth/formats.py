@@ -1,0 +1,1069 @@
+"""Interchange files for timelines and trajectories (README "File formats").
+
+Timelines: JSON (``Timeline.to_dict``; the minimal form with only ``phones`` and ``words`` loads too),
+Praat TextGrid (long and short text formats, UTF-8 or UTF-16; interval tiers for words, syllables and
+phones) and MBROLA ``.pho``. Phone labels may be IPA (the phone set of ``rules/phones.txt``), X-SAMPA
+or Swedish SAMPA, mapped through ``rules/symbols.tsv``; empty labels, ``sil``, ``sp``, ``<p:>`` and
+the like are pauses (``_``).
+
+Trajectories: CSV (header ``time,JH,TB,TD,TT,TA,TW``, time in seconds), JSON and NPZ.
+
+Every reader validates its input and raises :class:`~synth.errors.IntraoralError` whose message
+starts with ``file:line`` (and ``:column`` where it helps) and says what was expected. Every writer
+goes through :mod:`synth.atomic`, so a failure leaves no file.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import json.decoder
+import json.scanner
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from rules import read_rule_text, rule_file
+from synth.atomic import atomic_output, write_text_atomic
+from synth.errors import IntraoralError, located
+from synth.phoneset import LENGTH_MARK, PAUSE, features, is_phone, lengthen
+from synth.pho import PhoLine, format_pho, parse_pho
+from synth.textgrid import Interval, TextGrid, Tier, decode_text_file, format_number, format_textgrid, parse_textgrid
+from synth.types import PARAMETERS, TimedPhone, TimedSyllable, TimedWord, Timeline, Trajectories
+
+TIMELINE_FORMATS = ("json", "textgrid", "textgrid-short", "pho")
+"""Values of ``fmt`` for :func:`write_timeline` and :func:`timeline_to_text`."""
+
+_TIMELINE_SUFFIXES = {".json": "json", ".textgrid": "textgrid", ".pho": "pho"}
+_TRAJECTORY_SUFFIXES = (".csv", ".json", ".npz")
+CSV_HEADER = ("time",) + PARAMETERS
+_STRESS_MARKS = {"ˈ": 1, "'": 1, '"': 1, "ˌ": 2, "%": 2, ",": 2}
+_ACCENT_MARKS = {"¹": 1, "²": 2}
+
+
+@dataclass
+class PitchedPhone(TimedPhone):
+    """A timed phone that carries MBROLA pitch points (read from .pho or JSON, written back losslessly)."""
+
+    pitch: tuple[tuple[float, float], ...] = ()
+    """(position in % of the phone 0..100, F0 in Hz) pairs."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Symbol map (rules/symbols.tsv)
+
+
+@dataclass(frozen=True)
+class SymbolMap:
+    """Labels of other tools -> phone set, and the phone set -> SAMPA and espeak names."""
+
+    labels: dict[str, str]
+    """X-SAMPA, SAMPA and alias labels -> phone-set symbol (``_`` for pauses)."""
+    espeak: dict[str, str]
+    """espeak-ng Swedish phoneme mnemonics -> phone-set symbol."""
+    sampa: dict[str, str]
+    """phone-set symbol -> Swedish SAMPA label."""
+
+
+@lru_cache(maxsize=1)
+def symbol_map() -> SymbolMap:
+    """Load ``rules/symbols.tsv``; IntraoralError with file:line:column for a malformed row."""
+    path = rule_file("symbols.tsv")
+    labels: dict[str, str] = {}
+    espeak: dict[str, str] = {}
+    sampa: dict[str, str] = {}
+    where_defined: dict[tuple[str, str], int] = {}
+    for number, raw in enumerate(read_rule_text("symbols.tsv").splitlines(), start=1):
+        if not raw.strip() or raw.lstrip().startswith("#"):
+            continue
+        fields = raw.split()
+        if len(fields) != 5:
+            raise IntraoralError(f"{located(path, number, 1)}: expected 5 columns (phone xsampa sampa espeak "
+                                 f"aliases), found {len(fields)}")
+        phone = fields[0]
+        if phone != PAUSE and not is_phone(phone):
+            raise IntraoralError(f"{located(path, number, 1)}: {phone!r} is not in the phone set (rules/phones.txt)")
+        if phone in sampa:
+            raise IntraoralError(f"{located(path, number, 1)}: phone {phone!r} has two rows")
+        sampa[phone] = fields[2].split(",")[0]
+        for column, table in ((1, labels), (2, labels), (3, espeak), (4, labels)):
+            for label in fields[column].split(","):
+                if label in ("-", ""):
+                    continue
+                kind = "espeak" if table is espeak else "label"
+                if table.get(label, phone) != phone:
+                    raise IntraoralError(f"{located(path, number, raw.index(fields[column]) + 1)}: {kind} {label!r} "
+                                         f"already means {table[label]!r} (line {where_defined[kind, label]})")
+                table[label] = phone
+                where_defined.setdefault((kind, label), number)
+    return SymbolMap(labels, espeak, sampa)
+
+
+def phone_for_label(label: str, where: str = "") -> str:
+    """The phone-set symbol (or ``_``) that ``label`` stands for: IPA, X-SAMPA, SAMPA or an alias.
+
+    Long consonants are the short label plus ``:`` or ``ː``. Raises ``IntraoralError("WHERE: unknown
+    phone label 'xyz'")`` when nothing matches.
+    """
+    label = label.strip()
+    if label == "":
+        return PAUSE
+    found = _lookup(label)
+    if found is None:
+        prefix = f"{where}: " if where else ""
+        raise IntraoralError(f"{prefix}unknown phone label {label!r} (expected IPA from rules/phones.txt, "
+                             f"X-SAMPA or SAMPA from rules/symbols.tsv)")
+    return found
+
+
+def _lookup(label: str) -> str | None:
+    table = symbol_map().labels
+    if label == PAUSE or is_phone(label):
+        return label
+    if label in table:
+        return table[label]
+    normalised = label.replace(":", LENGTH_MARK).replace("g", "ɡ")
+    if is_phone(normalised):
+        return normalised
+    for mark in (":", LENGTH_MARK):
+        if label.endswith(mark) and len(label) > len(mark):
+            base = _lookup(label[: -len(mark)])
+            if base is not None and base != PAUSE and not features(base).is_vowel and not features(base).is_long:
+                return lengthen(base)
+    return None
+
+
+def sampa_for_phone(phone: str) -> str:
+    """The Swedish SAMPA label of a phone-set symbol (``_`` for pauses; long consonants get ``:``)."""
+    table = symbol_map().sampa
+    if phone in table:
+        return table[phone]
+    if phone.endswith(LENGTH_MARK) and phone[:-1] in table:
+        return table[phone[:-1]] + ":"
+    raise IntraoralError(f"phone {phone!r} has no SAMPA label in rules/symbols.tsv")
+
+
+# --------------------------------------------------------------------------------------------------
+# Building a Timeline from timed labels (shared by the readers)
+
+
+@dataclass
+class _Span:
+    """A labelled interval read from a file, with where it came from."""
+
+    label: str
+    start: float
+    end: float
+    line: int | None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def mid(self) -> float:
+        return 0.5 * (self.start + self.end)
+
+
+def _syllabify(phones: list[str]) -> list[int]:
+    """Syllable number (0-based) of each phone of one word: one syllable per vowel, maximal legal onset."""
+    vowels = [i for i, p in enumerate(phones) if features(p).is_vowel]
+    if len(vowels) <= 1:
+        return [0] * len(phones)
+    result = [0] * len(phones)
+    for k, (left, right) in enumerate(zip(vowels, vowels[1:])):
+        cluster = phones[left + 1:right]
+        onset = 0
+        for size in range(len(cluster), 0, -1):
+            if _legal_onset(cluster[-size:]):
+                onset = size
+                break
+        first_of_next = right - onset
+        for i in range(first_of_next, len(phones)):
+            result[i] = k + 1
+    return result
+
+
+def _legal_onset(cluster: list[str]) -> bool:
+    if any(features(p).is_long for p in cluster):
+        return False
+    if len(cluster) == 1:
+        return True
+    manners = [features(p).manner for p in cluster]
+    plain = [p for p in cluster]
+    if len(cluster) == 2:
+        first, second = plain
+        if first == "s" and second in ("p", "t", "k", "m", "n", "l", "v", "j"):
+            return True
+        return manners[0] in ("stop", "fricative") and first not in ("h", "ɧ", "ɕ", "s") and second in ("r", "l", "j")
+    if len(cluster) == 3:
+        return plain[0] == "s" and plain[1] in ("p", "t", "k") and plain[2] in ("r", "l", "j")
+    return False
+
+
+def _assemble(path, phones: list[_Span], words: list[_Span] | None, syllables: list[_Span] | None,
+              phone_tier: str = "phones", word_tier: str = "words", syllable_tier: str = "syllables") -> Timeline:
+    """Link timed phones to words and syllables by time (midpoints), inferring what the file lacks.
+
+    Without words, each stretch between pauses is one word (its text the phones joined); without
+    syllables, each word is syllabified (one syllable per vowel, maximal legal onset, stress 0).
+    """
+    timed_words: list[TimedWord] = []
+    if words is None:
+        words = []
+        current: list[_Span] = []
+        for span in phones + [_Span(PAUSE, math.inf, math.inf, None)]:
+            if span.label == PAUSE:
+                if current:
+                    words.append(_Span("".join(s.label for s in current), current[0].start, current[-1].end, None))
+                current = []
+            else:
+                current.append(span)
+    for w in words:
+        timed_words.append(TimedWord(text=w.label, start=w.start, end=w.end, accent=w.extra.get("accent")))
+
+    def containing(spans: list[_Span], t: float) -> int | None:
+        for index, span in enumerate(spans):
+            if span.start <= t <= span.end:
+                return index
+        return None
+
+    word_of_phone: list[int | None] = []
+    for span in phones:
+        if span.label == PAUSE:
+            word_of_phone.append(None)
+            continue
+        index = containing(words, span.mid)
+        if index is None:
+            raise IntraoralError(f"{located(path, span.line)}: phone {span.label!r} ({span.start:g}-{span.end:g} s) "
+                                 f"of tier {phone_tier!r} lies in no word of tier {word_tier!r}")
+        word_of_phone.append(index)
+
+    timed_syllables: list[TimedSyllable] = []
+    syllable_of_phone: list[int | None] = [None] * len(phones)
+    if syllables is not None:
+        for span in syllables:
+            index = containing(words, span.mid)
+            if index is None:
+                raise IntraoralError(f"{located(path, span.line)}: syllable {span.label!r} ({span.start:g}-{span.end:g} s) "
+                                     f"of tier {syllable_tier!r} lies in no word of tier {word_tier!r}")
+            timed_syllables.append(TimedSyllable(span.start, span.end, index, span.extra.get("stress", 0)))
+            if span.extra.get("accent") is not None:
+                timed_words[index].accent = span.extra["accent"]
+        for k, span in enumerate(phones):
+            if span.label == PAUSE:
+                continue
+            index = containing(syllables, span.mid)
+            if index is None:
+                raise IntraoralError(f"{located(path, span.line)}: phone {span.label!r} ({span.start:g}-{span.end:g} s) "
+                                     f"lies in no syllable of tier {syllable_tier!r}")
+            syllable_of_phone[k] = index
+    else:
+        for w in range(len(words)):
+            members = [k for k, wk in enumerate(word_of_phone) if wk == w]
+            if not members:
+                continue
+            numbers = _syllabify([phones[k].label for k in members])
+            base = len(timed_syllables)
+            for n in range(max(numbers) + 1):
+                ks = [k for k, m in zip(members, numbers) if m == n]
+                timed_syllables.append(TimedSyllable(phones[ks[0]].start, phones[ks[-1]].end, w, 0))
+            for k, m in zip(members, numbers):
+                syllable_of_phone[k] = base + m
+
+    timed_phones: list[TimedPhone] = []
+    for k, span in enumerate(phones):
+        pitch = span.extra.get("pitch")
+        cls = PitchedPhone if pitch else TimedPhone
+        kwargs = {"pitch": tuple(pitch)} if pitch else {}
+        timed_phones.append(cls(span.label, span.start, span.end, word_of_phone[k], syllable_of_phone[k], **kwargs))
+    return Timeline(phones=timed_phones, words=timed_words, syllables=timed_syllables)
+
+
+# --------------------------------------------------------------------------------------------------
+# JSON with positions (so structural errors can name a line)
+
+
+class _LocatedDict(dict):
+    offset = 0
+
+
+class _LocatedList(list):
+    offset = 0
+
+
+def _located_json(text: str, path):
+    """Parse JSON, remembering the text offset of each object and array (``.offset``)."""
+    decoder = json.JSONDecoder()
+    plain_object, plain_array = decoder.parse_object, decoder.parse_array
+
+    def parse_object(s_and_end, *args):
+        value, end = plain_object(s_and_end, *args)
+        located_value = _LocatedDict(value)
+        located_value.offset = s_and_end[1] - 1
+        return located_value, end
+
+    def parse_array(s_and_end, *args):
+        value, end = plain_array(s_and_end, *args)
+        located_value = _LocatedList(value)
+        located_value.offset = s_and_end[1] - 1
+        return located_value, end
+
+    decoder.parse_object = parse_object
+    decoder.parse_array = parse_array
+    decoder.scan_once = json.scanner.py_make_scanner(decoder)
+    if not text.strip():
+        raise IntraoralError(f"{located(path, 1)}: empty file: expected a JSON object")
+    try:
+        return decoder.decode(text)
+    except json.JSONDecodeError as exc:
+        raise IntraoralError(f"{located(path, exc.lineno, exc.colno)}: invalid JSON: {exc.msg}") from None
+
+
+def _line_at(text: str, value) -> int | None:
+    offset = getattr(value, "offset", None)
+    return None if offset is None else text.count("\n", 0, offset) + 1
+
+
+class _JsonFields:
+    """Typed field access on located JSON objects with file:line messages."""
+
+    def __init__(self, text: str, path) -> None:
+        self.text, self.path = text, path
+
+    def where(self, value) -> str:
+        return located(self.path, _line_at(self.text, value))
+
+    def obj(self, value, what: str, container) -> dict:
+        if not isinstance(value, dict):
+            raise IntraoralError(f"{self.where(container)}: {what}: expected an object, found {type(value).__name__}")
+        return value
+
+    def list(self, data: dict, key: str, required: bool) -> list:
+        if key not in data:
+            if required:
+                raise IntraoralError(f"{self.where(data)}: expected a {key!r} list")
+            return []
+        value = data[key]
+        if not isinstance(value, list):
+            raise IntraoralError(f"{self.where(data)}: {key!r}: expected a list, found {type(value).__name__}")
+        return value
+
+    def number(self, item: dict, key: str, what: str, required: bool = True) -> float | None:
+        if key not in item or item[key] is None:
+            if required:
+                raise IntraoralError(f"{self.where(item)}: {what}: missing {key!r} (a number)")
+            return None
+        value = item[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise IntraoralError(f"{self.where(item)}: {what}: {key!r} should be a number, found {value!r}")
+        if not math.isfinite(value):
+            raise IntraoralError(f"{self.where(item)}: {what}: {key!r} is {value!r}, expected a finite number")
+        return float(value)
+
+    def index(self, item: dict, key: str, what: str, size: int, target: str) -> int | None:
+        value = item.get(key)
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise IntraoralError(f"{self.where(item)}: {what}: {key!r} should be an index into {target!r} or null, "
+                                 f"found {value!r}")
+        if not 0 <= value < size:
+            raise IntraoralError(f"{self.where(item)}: {what}: {key!r} = {value} but {target!r} has {size} entries")
+        return value
+
+    def string(self, item: dict, key: str, what: str) -> str:
+        value = item.get(key)
+        if not isinstance(value, str):
+            raise IntraoralError(f"{self.where(item)}: {what}: expected a string {key!r}, found {value!r}")
+        return value
+
+
+def _check_order(path, spans: list[_Span], what: str) -> None:
+    previous_end = 0.0
+    for number, span in enumerate(spans):
+        where = located(path, span.line)
+        if span.start < 0:
+            raise IntraoralError(f"{where}: {what} {number} starts at {span.start:g} s, expected a time >= 0")
+        if span.end <= span.start:
+            raise IntraoralError(f"{where}: {what} {number}: end {span.end:g} s is not after start {span.start:g} s "
+                                 f"(expected increasing times)")
+        if span.start < previous_end - 1e-9:
+            raise IntraoralError(f"{where}: {what} {number} starts at {span.start:g} s, before the previous one ends "
+                                 f"({previous_end:g} s): expected non-overlapping times in order")
+        previous_end = span.end
+
+
+def _fill_gaps(phones: list[_Span]) -> list[_Span]:
+    """Insert pauses where timed phones leave gaps (and before the first, back to 0 s)."""
+    filled: list[_Span] = []
+    previous_end = 0.0
+    for span in phones:
+        if span.start > previous_end + 1e-9:
+            filled.append(_Span(PAUSE, previous_end, span.start, span.line))
+        filled.append(span)
+        previous_end = span.end
+    return filled
+
+
+def _timeline_from_json_data(data, text: str, path) -> Timeline:
+    f = _JsonFields(text, path)
+    if not isinstance(data, dict):
+        raise IntraoralError(f"{located(path, 1)}: expected a JSON object with a 'phones' list (a timeline)")
+    if "phones" not in data and "values" in data:
+        raise IntraoralError(f"{located(path, 1)}: this is a trajectories file, expected a timeline with a 'phones' list")
+    phone_items = f.list(data, "phones", True)
+    word_items = f.list(data, "words", False)
+    syllable_items = f.list(data, "syllables", False)
+    if not phone_items:
+        raise IntraoralError(f"{f.where(phone_items)}: 'phones' is empty: expected at least one phone")
+
+    words = []
+    for k, item in enumerate(word_items):
+        item = f.obj(item, f"words[{k}]", word_items)
+        what = f"words[{k}]"
+        accent = item.get("accent")
+        if accent not in (None, 1, 2):
+            raise IntraoralError(f"{f.where(item)}: {what}: 'accent' should be 1, 2 or null, found {accent!r}")
+        words.append(_Span(f.string(item, "text", what), f.number(item, "start", what), f.number(item, "end", what),
+                           _line_at(text, item), {"accent": accent}))
+    _check_order(path, words, "word")
+
+    syllables = []
+    for k, item in enumerate(syllable_items):
+        item = f.obj(item, f"syllables[{k}]", syllable_items)
+        what = f"syllables[{k}]"
+        stress = item.get("stress", 0)
+        if stress not in (0, 1, 2):
+            raise IntraoralError(f"{f.where(item)}: {what}: 'stress' should be 0, 1 or 2, found {stress!r}")
+        word = f.index(item, "word", what, len(words), "words")
+        if word is None:
+            raise IntraoralError(f"{f.where(item)}: {what}: expected 'word', an index into 'words'")
+        syllables.append(TimedSyllable(f.number(item, "start", what), f.number(item, "end", what), word, stress))
+
+    spans = []
+    links = []
+    for k, item in enumerate(phone_items):
+        item = f.obj(item, f"phones[{k}]", phone_items)
+        what = f"phones[{k}]"
+        line = _line_at(text, item)
+        phone = phone_for_label(f.string(item, "phone", what), located(path, line))
+        word = f.index(item, "word", what, len(words), "words")
+        syllable_value = item.get("syllable")
+        if syllable_items:
+            syllable = f.index(item, "syllable", what, len(syllables), "syllables")
+        elif syllable_value is not None:
+            if isinstance(syllable_value, bool) or not isinstance(syllable_value, int) or syllable_value < 0:
+                raise IntraoralError(f"{f.where(item)}: {what}: 'syllable' should be an index >= 0 or null, "
+                                     f"found {syllable_value!r}")
+            syllable = syllable_value
+        else:
+            syllable = None
+        if phone != PAUSE and word_items and word is None:
+            raise IntraoralError(f"{f.where(item)}: {what}: phone {phone!r} has no 'word' (only pauses may have none)")
+        extra = {}
+        if "pitch" in item:
+            pitch = item["pitch"]
+            if not isinstance(pitch, list) or not all(isinstance(p, list) and len(p) == 2 and
+                                                      all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                          and math.isfinite(v) for v in p) for p in pitch):
+                raise IntraoralError(f"{f.where(item)}: {what}: 'pitch' should be a list of [position%, Hz] pairs")
+            extra["pitch"] = tuple((float(a), float(b)) for a, b in pitch)
+        spans.append(_Span(phone, f.number(item, "start", what), f.number(item, "end", what), line, extra))
+        links.append((word, syllable))
+    _check_order(path, spans, "phone")
+
+    if not word_items:
+        return _assemble(path, _fill_gaps(spans), None, None)
+
+    if not syllable_items:
+        # Minimal form: syllables from the phones' syllable numbers, or syllabified per word.
+        if any(s is not None for _, s in links):
+            groups: dict[int, list[int]] = {}
+            for k, (word, syllable) in enumerate(links):
+                if spans[k].label != PAUSE:
+                    if syllable is None:
+                        raise IntraoralError(f"{located(path, spans[k].line)}: phones[{k}]: expected 'syllable' "
+                                             f"(other phones have one)")
+                    groups.setdefault(syllable, []).append(k)
+            remap = {number: n for n, number in enumerate(sorted(groups))}
+            for number, ks in groups.items():
+                word_set = {links[k][0] for k in ks}
+                if len(word_set) != 1:
+                    raise IntraoralError(f"{located(path, spans[ks[-1]].line)}: phones[{ks[-1]}]: syllable {number} "
+                                         f"spans more than one word")
+            syllables = [TimedSyllable(spans[groups[n][0]].start, spans[groups[n][-1]].end, links[groups[n][0]][0], 0)
+                         for n in sorted(groups)]
+            links = [(w, remap.get(s) if s is not None else None) for w, s in links]
+        else:
+            syllable_spans = None
+            phones_tl = _assemble(path, spans, words, syllable_spans)
+            return _with_gaps_filled(phones_tl)
+
+    phones = []
+    for span, (word, syllable) in zip(spans, links):
+        if span.label == PAUSE:
+            word = syllable = None
+        pitch = span.extra.get("pitch")
+        if pitch:
+            phones.append(PitchedPhone(span.label, span.start, span.end, word, syllable, pitch))
+        else:
+            phones.append(TimedPhone(span.label, span.start, span.end, word, syllable))
+    timeline = Timeline(phones=phones, words=[TimedWord(w.label, w.start, w.end, w.extra.get("accent")) for w in words],
+                        syllables=syllables)
+    return _with_gaps_filled(timeline)
+
+
+def _with_gaps_filled(timeline: Timeline) -> Timeline:
+    phones: list[TimedPhone] = []
+    previous_end = 0.0
+    for p in timeline.phones:
+        if p.start > previous_end + 1e-9:
+            phones.append(TimedPhone(PAUSE, previous_end, p.start))
+        phones.append(p)
+        previous_end = p.end
+    timeline.phones = phones
+    return timeline
+
+
+# --------------------------------------------------------------------------------------------------
+# Timeline readers
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise IntraoralError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise IntraoralError(f"{path}: is a folder, expected a file") from None
+    except OSError as exc:
+        raise IntraoralError(f"{path}: cannot read: {exc.strerror}") from None
+
+
+def _timeline_format(path: Path, fmt: str | None) -> str:
+    if fmt is not None:
+        if fmt not in TIMELINE_FORMATS:
+            raise IntraoralError(f"unknown timeline format {fmt!r}: expected one of {', '.join(TIMELINE_FORMATS)}")
+        return fmt
+    suffix = path.suffix.lower()
+    if suffix not in _TIMELINE_SUFFIXES:
+        raise IntraoralError(f"{path}: unknown timeline file type {path.suffix or '(none)'!r}: expected .json, "
+                             f".TextGrid or .pho")
+    return _TIMELINE_SUFFIXES[suffix]
+
+
+def read_timeline(path: str | os.PathLike) -> Timeline:
+    """Read a timeline from ``.json``, ``.TextGrid`` or ``.pho`` (by extension, any case).
+
+    Times in seconds. Labels may be IPA, X-SAMPA or SAMPA; pauses come back as ``_``. Raises
+    :class:`IntraoralError` ``"file:line(:column): what was expected"`` for any malformed input.
+    """
+    path = Path(path)
+    fmt = _timeline_format(path, None)
+    text = decode_text_file(_read_bytes(path), path)
+    return parse_timeline_text(text, fmt, path)
+
+
+def parse_timeline_text(text: str, fmt: str, path="<text>") -> Timeline:
+    """Parse timeline ``text`` in ``fmt`` (json, textgrid, pho); ``path`` names it in messages."""
+    if fmt == "json":
+        return _timeline_from_json_data(_located_json(text, path), text, path)
+    if fmt in ("textgrid", "textgrid-short"):
+        return _timeline_from_textgrid(parse_textgrid(text, path), path)
+    if fmt == "pho":
+        return _timeline_from_pho(parse_pho(text, path), path)
+    raise IntraoralError(f"unknown timeline format {fmt!r}: expected one of {', '.join(TIMELINE_FORMATS)}")
+
+
+_TIER_STEMS = (
+    ("phones", ("phon", "segment", "mau", "phn")),
+    ("syllables", ("syl", "mas")),
+    ("words", ("word", "ort", "wrd", "kan")),
+)
+
+
+def _tier_role(name: str) -> str | None:
+    """``phones``, ``syllables`` or ``words`` from a tier name ('phones', 'MAU', 'spk1 - words'...)."""
+    for token in re.split(r"[^a-z]+", name.strip().lower()):
+        for role, stems in _TIER_STEMS:
+            if token and any(token.startswith(stem) for stem in stems):
+                return role
+    return None
+
+
+def _timeline_from_textgrid(grid: TextGrid, path) -> Timeline:
+    interval_tiers = [t for t in grid.tiers if t.kind == "IntervalTier"]
+    if not interval_tiers:
+        raise IntraoralError(f"{located(path, 1)}: no interval tier: expected a tier of phones "
+                             f"(named e.g. 'phones')")
+    roles: dict[str, Tier] = {}
+    for tier in interval_tiers:
+        role = _tier_role(tier.name)
+        if role is not None and role not in roles:
+            roles[role] = tier
+    unnamed = [t for t in interval_tiers if t not in roles.values()]
+    if "phones" not in roles:
+        # Tolerate other names: the unnamed tier with the most intervals holds the phones.
+        if not unnamed:
+            names = ", ".join(repr(t.name) for t in interval_tiers)
+            raise IntraoralError(f"{located(path, interval_tiers[0].line)}: no phone tier among {names}: expected an "
+                                 f"interval tier named 'phones'")
+        roles["phones"] = max(unnamed, key=lambda t: len(t.intervals))
+        unnamed.remove(roles["phones"])
+    if "words" not in roles and len(unnamed) == 1 and len(unnamed[0].intervals) <= len(roles["phones"].intervals):
+        roles["words"] = unnamed[0]
+    phone_tier = roles["phones"]
+    if not phone_tier.intervals:
+        raise IntraoralError(f"{located(path, phone_tier.line)}: tier {phone_tier.name!r} has no intervals: "
+                             f"expected the phones")
+    phones = [_Span(phone_for_label(iv.text, located(path, iv.line)), iv.xmin, iv.xmax, iv.line)
+              for iv in phone_tier.intervals]
+    if phones[0].start > 1e-9:
+        phones.insert(0, _Span(PAUSE, 0.0, phones[0].start, phone_tier.line))
+    if phones[0].start < 0:
+        raise IntraoralError(f"{located(path, phone_tier.intervals[0].line)}: tier {phone_tier.name!r} starts at "
+                             f"{phones[0].start:g} s, expected a time >= 0")
+    words = syllables = None
+    if "words" in roles:
+        words = [_Span(iv.text.strip(), iv.xmin, iv.xmax, iv.line) for iv in roles["words"].intervals
+                 if _lookup(iv.text.strip()) != PAUSE and iv.text.strip()]
+    if "syllables" in roles:
+        if words is None:
+            raise IntraoralError(f"{located(path, roles['syllables'].line)}: tier {roles['syllables'].name!r} has "
+                                 f"syllables but there is no word tier: expected an interval tier named 'words'")
+        syllables = []
+        for iv in roles["syllables"].intervals:
+            label = iv.text.strip()
+            if not label or _lookup(label) == PAUSE:
+                continue
+            accent = _ACCENT_MARKS.get(label[0])
+            marks = label[1:] if accent else label
+            syllables.append(_Span(label, iv.xmin, iv.xmax, iv.line,
+                                   {"stress": _STRESS_MARKS.get(marks[:1], 0), "accent": accent}))
+    return _assemble(path, phones, words, syllables, phone_tier.name,
+                     roles["words"].name if "words" in roles else "words",
+                     roles["syllables"].name if "syllables" in roles else "syllables")
+
+
+def _timeline_from_pho(lines: list[PhoLine], path) -> Timeline:
+    spans = []
+    elapsed_ms = 0.0
+    for item in lines:
+        phone = phone_for_label(item.label, located(path, item.line, 1))
+        start = elapsed_ms / 1000.0
+        elapsed_ms += item.duration_ms
+        spans.append(_Span(phone, start, elapsed_ms / 1000.0, item.line, {"pitch": item.pitch}))
+    return _assemble(path, spans, None, None)
+
+
+# --------------------------------------------------------------------------------------------------
+# Timeline writers
+
+
+def _check_timeline(timeline: Timeline) -> None:
+    if not timeline.phones:
+        raise IntraoralError("timeline has no phones: nothing to write")
+    previous_end = timeline.phones[0].start
+    for k, p in enumerate(timeline.phones):
+        if not (math.isfinite(p.start) and math.isfinite(p.end)) or p.end <= p.start:
+            raise IntraoralError(f"timeline phone {k} {p.phone!r}: times {p.start!r}-{p.end!r} s, expected start < end")
+        if abs(p.start - previous_end) > 1e-6:
+            raise IntraoralError(f"timeline phone {k} {p.phone!r} starts at {p.start:g} s, expected {previous_end:g} s "
+                                 f"(phones must be contiguous)")
+        previous_end = p.end
+
+
+def _syllable_label(timeline: Timeline, index: int, accent_carriers: dict[int, int]) -> str:
+    """Phones of the syllable after its marks: ``¹``/``²`` word accent, ``ˈ``/``ˌ`` stress 1/2."""
+    phones = "".join(p.phone for p in timeline.phones if p.syllable == index)
+    mark = {1: "ˈ", 2: "ˌ"}.get(timeline.syllables[index].stress, "")
+    accent = {1: "¹", 2: "²"}.get(accent_carriers.get(index), "")
+    return accent + mark + phones
+
+
+def _accent_carriers(timeline: Timeline) -> dict[int, int]:
+    """Syllable index -> word accent, for each accented word's first primary-stressed (else first) syllable."""
+    carriers: dict[int, int] = {}
+    for w, word in enumerate(timeline.words):
+        if word.accent is None:
+            continue
+        members = [k for k, s in enumerate(timeline.syllables) if s.word == w]
+        if members:
+            stressed = [k for k in members if timeline.syllables[k].stress == 1]
+            carriers[(stressed or members)[0]] = word.accent
+    return carriers
+
+
+def _covering_tier(name: str, xmin: float, xmax: float, items: list[tuple[float, float, str]]) -> Tier:
+    """An interval tier over [xmin, xmax]: the labelled items, with empty intervals in the gaps."""
+    tier = Tier("IntervalTier", name, xmin, xmax, 0)
+    position = xmin
+    for start, end, label in items:
+        start, end = max(start, position), min(end, xmax)
+        if end <= start:
+            continue
+        if start > position:
+            tier.intervals.append(Interval(position, start, "", 0))
+        tier.intervals.append(Interval(start, end, label, 0))
+        position = end
+    if position < xmax:
+        tier.intervals.append(Interval(position, xmax, "", 0))
+    return tier
+
+
+def timeline_to_textgrid(timeline: Timeline) -> TextGrid:
+    """The TextGrid of a timeline: interval tiers 'words', 'syllables' (when known) and 'phones'.
+
+    Pauses are empty intervals; syllable labels are their phones with ``ˈ``/``ˌ`` for stress 1/2.
+    """
+    _check_timeline(timeline)
+    xmin, xmax = timeline.phones[0].start, timeline.phones[-1].end
+    tiers = [_covering_tier("words", xmin, xmax, [(w.start, w.end, w.text) for w in timeline.words])]
+    if timeline.syllables:
+        carriers = _accent_carriers(timeline)
+        tiers.append(_covering_tier("syllables", xmin, xmax,
+                                    [(s.start, s.end, _syllable_label(timeline, k, carriers))
+                                     for k, s in enumerate(timeline.syllables)]))
+    phones = Tier("IntervalTier", "phones", xmin, xmax, 0,
+                  [Interval(p.start, p.end, "" if p.phone == PAUSE else p.phone, 0) for p in timeline.phones])
+    tiers.append(phones)
+    return TextGrid(xmin, xmax, tiers)
+
+
+def _timeline_json(timeline: Timeline) -> str:
+    def dump(item: dict) -> str:
+        return json.dumps(item, ensure_ascii=False)
+
+    phones = []
+    for p in timeline.phones:
+        item = {"phone": p.phone, "start": p.start, "end": p.end, "word": p.word, "syllable": p.syllable}
+        if getattr(p, "pitch", ()):
+            item["pitch"] = [list(pair) for pair in p.pitch]
+        phones.append(item)
+    words = [{"text": w.text, "start": w.start, "end": w.end, "accent": w.accent} for w in timeline.words]
+    syllables = [{"start": s.start, "end": s.end, "word": s.word, "stress": s.stress} for s in timeline.syllables]
+    parts = []
+    for key, items in (("phones", phones), ("words", words), ("syllables", syllables)):
+        body = ",\n".join("  " + dump(i) for i in items)
+        parts.append(f' "{key}": [\n{body}\n ]' if items else f' "{key}": []')
+    return "{\n" + ",\n".join(parts) + "\n}\n"
+
+
+def _ms(seconds: float) -> float:
+    return round(seconds * 1000.0, 3)
+
+
+def timeline_to_pho(timeline: Timeline) -> str:
+    """MBROLA .pho text: one SAMPA phone per line, durations in ms (to 1 µs), pitch points kept."""
+    _check_timeline(timeline)
+    lines = []
+    for p in timeline.phones:
+        duration = _ms(p.end) - _ms(p.start)
+        lines.append(PhoLine(sampa_for_phone(p.phone), round(duration, 3), tuple(getattr(p, "pitch", ())), 0))
+    return format_pho(lines)
+
+
+def timeline_to_text(timeline: Timeline, fmt: str) -> str:
+    """The text of ``timeline`` as ``fmt``: ``json``, ``textgrid`` (long), ``textgrid-short`` or ``pho``."""
+    if fmt == "json":
+        _check_timeline(timeline)
+        return _timeline_json(timeline)
+    if fmt == "textgrid":
+        return format_textgrid(timeline_to_textgrid(timeline))
+    if fmt == "textgrid-short":
+        return format_textgrid(timeline_to_textgrid(timeline), short=True)
+    if fmt == "pho":
+        return timeline_to_pho(timeline)
+    raise IntraoralError(f"unknown timeline format {fmt!r}: expected one of {', '.join(TIMELINE_FORMATS)}")
+
+
+def write_timeline(timeline: Timeline, path: str | os.PathLike, fmt: str | None = None) -> None:
+    """Write ``timeline`` to ``path`` atomically (UTF-8); ``fmt`` defaults from the extension."""
+    path = Path(path)
+    write_text_atomic(path, timeline_to_text(timeline, _timeline_format(path, fmt)))
+
+
+# --------------------------------------------------------------------------------------------------
+# Trajectories
+
+
+def _check_values(path, times: np.ndarray, values: np.ndarray, lines: np.ndarray | None = None,
+                  columns: list[int] | None = None) -> None:
+    """Validate times (finite, increasing, uniform) and values (finite, in [-1, 1]); file:line messages."""
+    def where(row: int, col: int | None = None) -> str:
+        if lines is None:
+            return f"{path}: row {row + 1}"
+        return located(path, int(lines[row]), None if col is None or columns is None else columns[col])
+
+    if times.shape[0] == 0:
+        raise IntraoralError(f"{located(path, 1)}: no frames: expected at least one row of values")
+    bad_time = np.flatnonzero(~np.isfinite(times))
+    if bad_time.size:
+        row = int(bad_time[0])
+        raise IntraoralError(f"{where(row, 0)}: time is {times[row]!r} at row {row + 1}, expected a finite number of seconds")
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row, col = map(int, np.argwhere(bad)[0])
+        raise IntraoralError(f"{where(row, col + 1)}: {PARAMETERS[col]} is NaN at row {row + 1} (time {times[row]:g} s), "
+                             f"expected a number in [-1, 1]")
+    out = np.abs(values) > 1.0 + 1e-9
+    if out.any():
+        row, col = map(int, np.argwhere(out)[0])
+        raise IntraoralError(f"{where(row, col + 1)}: {PARAMETERS[col]} = {values[row, col]:g} at row {row + 1} "
+                             f"(time {times[row]:g} s) is outside [-1, 1]")
+    if times.shape[0] > 1:
+        steps = np.diff(times)
+        not_increasing = np.flatnonzero(steps <= 0)
+        if not_increasing.size:
+            row = int(not_increasing[0]) + 1
+            raise IntraoralError(f"{where(row, 0)}: time {times[row]:g} s at row {row + 1} is not after the previous "
+                                 f"{times[row - 1]:g} s (expected increasing times)")
+        step = float(np.median(steps))
+        uneven = np.flatnonzero(np.abs(steps - step) > max(1e-6, 1e-3 * step))
+        if uneven.size:
+            row = int(uneven[0]) + 1
+            raise IntraoralError(f"{where(row, 0)}: time {times[row]:g} s at row {row + 1}: the step from the previous "
+                                 f"row is {steps[row - 1]:g} s, expected a uniform step of {step:g} s")
+
+
+def _read_trajectories_csv(path: Path, text: str) -> Trajectories:
+    rows = list(csv.reader(io.StringIO(text)))
+    numbered = [(k + 1, row) for k, row in enumerate(rows) if any(cell.strip() for cell in row)]
+    if not numbered:
+        raise IntraoralError(f"{located(path, 1)}: empty file: expected the header {','.join(CSV_HEADER)}")
+    header_line, header = numbered[0]
+    names = [h.strip() for h in header]
+    if names != list(CSV_HEADER):
+        if sorted(names) == sorted(CSV_HEADER) and len(names) == len(set(names)):
+            order = [names.index(c) for c in CSV_HEADER]
+        else:
+            missing = [c for c in CSV_HEADER if c not in names]
+            unknown = [c for c in names if c not in CSV_HEADER]
+            detail = "; ".join(filter(None, [f"missing {', '.join(missing)}" if missing else "",
+                                             f"unknown {', '.join(repr(u) for u in unknown)}" if unknown else "",
+                                             "duplicate columns" if len(names) != len(set(names)) else ""]))
+            raise IntraoralError(f"{located(path, header_line, 1)}: expected the header {','.join(CSV_HEADER)} ({detail})")
+    else:
+        order = list(range(len(CSV_HEADER)))
+    data_rows = numbered[1:]
+    if not data_rows:
+        raise IntraoralError(f"{located(path, header_line + 1)}: no frames after the header: expected rows of "
+                             f"{','.join(CSV_HEADER)}")
+    matrix = np.empty((len(data_rows), len(CSV_HEADER)))
+    lines = np.empty(len(data_rows), dtype=int)
+    columns = [1] * len(CSV_HEADER)
+    for r, (line, row) in enumerate(data_rows):
+        lines[r] = line
+        if len(row) != len(CSV_HEADER):
+            raise IntraoralError(f"{located(path, line, 1)}: expected {len(CSV_HEADER)} values "
+                                 f"({','.join(CSV_HEADER)}), found {len(row)}")
+        for c, source in enumerate(order):
+            cell = row[source].strip()
+            try:
+                matrix[r, c] = float(cell)
+            except ValueError:
+                column = sum(len(x) + 1 for x in row[:source]) + 1
+                raise IntraoralError(f"{located(path, line, column)}: {CSV_HEADER[c]}: expected a number, "
+                                     f"found {cell!r}") from None
+    # columns (1-based character positions) for messages, taken from the first data row
+    first = data_rows[0][1]
+    starts = np.cumsum([0] + [len(x) + 1 for x in first])[:-1] + 1
+    columns = [int(starts[source]) for source in order]
+    times, values = matrix[:, 0], matrix[:, 1:]
+    _check_values(path, times, values, lines, columns)
+    return Trajectories(times_s=times, values=values)
+
+
+def _read_trajectories_json(path: Path, text: str) -> Trajectories:
+    data = _located_json(text, path)
+    f = _JsonFields(text, path)
+    if not isinstance(data, dict):
+        raise IntraoralError(f"{located(path, 1)}: expected a JSON object with 'parameters', 'time' and 'values'")
+    if "values" not in data and "phones" in data:
+        raise IntraoralError(f"{located(path, 1)}: this is a timeline file, expected trajectories with 'values'")
+    parameters = data.get("parameters", list(PARAMETERS))
+    if list(parameters) != list(PARAMETERS):
+        raise IntraoralError(f"{f.where(data)}: 'parameters' is {parameters!r}, expected {list(PARAMETERS)!r}")
+    times = f.list(data, "time", True)
+    rows = f.list(data, "values", True)
+    if len(times) != len(rows):
+        raise IntraoralError(f"{f.where(rows)}: 'values' has {len(rows)} rows but 'time' has {len(times)}: "
+                             f"expected one row per time")
+    for r, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != len(PARAMETERS):
+            raise IntraoralError(f"{f.where(row if isinstance(row, list) else rows)}: values row {r + 1}: expected "
+                                 f"{len(PARAMETERS)} numbers ({' '.join(PARAMETERS)})")
+        for c, v in enumerate(row):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise IntraoralError(f"{f.where(row)}: values row {r + 1}: {PARAMETERS[c]} should be a number, found {v!r}")
+    for r, t in enumerate(times):
+        if isinstance(t, bool) or not isinstance(t, (int, float)):
+            raise IntraoralError(f"{f.where(times)}: time {r + 1}: expected a number of seconds, found {t!r}")
+    time_array = np.asarray(times, dtype=float)
+    values = np.asarray(rows, dtype=float).reshape(len(rows), len(PARAMETERS))
+    row_lines = np.array([_line_at(text, row) or 1 for row in rows], dtype=int)
+    _check_values(path, time_array, values, row_lines)
+    provenance = data.get("provenance", [])
+    if not isinstance(provenance, list):
+        raise IntraoralError(f"{f.where(data)}: 'provenance' should be a list")
+    timeline = None
+    if data.get("timeline") is not None:
+        timeline = _timeline_from_json_data(data["timeline"], text, path)
+    return Trajectories(times_s=time_array, values=values, provenance=[dict(p) for p in provenance], timeline=timeline)
+
+
+def _read_trajectories_npz(path: Path) -> Trajectories:
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except Exception as exc:  # numpy raises several kinds for a damaged archive
+        raise IntraoralError(f"{path}: not a readable .npz archive ({type(exc).__name__}): expected arrays "
+                             f"'times_s' and 'values'") from None
+    with archive:
+        missing = [k for k in ("times_s", "values") if k not in archive.files]
+        if missing:
+            raise IntraoralError(f"{path}: array {missing[0]!r} missing: expected 'times_s' [n] and 'values' [n, 6] "
+                                 f"(found {', '.join(archive.files) or 'nothing'})")
+        times = np.asarray(archive["times_s"])
+        values = np.asarray(archive["values"])
+        if "parameters" in archive.files and [str(p) for p in archive["parameters"]] != list(PARAMETERS):
+            raise IntraoralError(f"{path}: 'parameters' is {list(map(str, archive['parameters']))}, "
+                                 f"expected {list(PARAMETERS)}")
+        extra = {k: str(archive[k]) for k in ("provenance", "timeline") if k in archive.files}
+    if times.ndim != 1 or values.ndim != 2 or values.shape[1] != len(PARAMETERS) or values.shape[0] != times.shape[0]:
+        raise IntraoralError(f"{path}: 'times_s' has shape {times.shape} and 'values' {values.shape}: expected (n,) "
+                             f"and (n, {len(PARAMETERS)})")
+    if not (np.issubdtype(times.dtype, np.number) and np.issubdtype(values.dtype, np.number)):
+        raise IntraoralError(f"{path}: 'times_s' and 'values' must hold numbers")
+    times, values = times.astype(float), values.astype(float)
+    _check_values(path, times, values)
+    provenance = json.loads(extra["provenance"]) if "provenance" in extra else []
+    timeline = None
+    if extra.get("timeline"):
+        timeline = parse_timeline_text(extra["timeline"], "json", f"{path}[timeline]")
+    return Trajectories(times_s=times, values=values, provenance=provenance, timeline=timeline)
+
+
+def read_trajectories(path: str | os.PathLike) -> Trajectories:
+    """Read trajectories from ``.csv`` (header ``time,JH,TB,TD,TT,TA,TW``), ``.json`` or ``.npz``.
+
+    Returns ``times_s`` [shape=(n,)] s and ``values`` [shape=(n, 6)] in [-1, 1]. Rejects NaN, values
+    outside [-1, 1], wrong or missing columns, empty files, non-increasing or non-uniform times with
+    ``IntraoralError("file:line:column: ...")`` naming the parameter, row and time.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in _TRAJECTORY_SUFFIXES:
+        raise IntraoralError(f"{path}: unknown trajectory file type {path.suffix or '(none)'!r}: expected .csv, "
+                             f".json or .npz")
+    data = _read_bytes(path)
+    if suffix == ".npz":
+        if not data:
+            raise IntraoralError(f"{path}: empty file: expected a .npz archive")
+        return _read_trajectories_npz(path)
+    text = decode_text_file(data, path)
+    if suffix == ".csv":
+        return _read_trajectories_csv(path, text)
+    return _read_trajectories_json(path, text)
+
+
+def _validated_arrays(traj: Trajectories) -> tuple[np.ndarray, np.ndarray]:
+    times = np.asarray(traj.times_s, dtype=float)
+    values = np.asarray(traj.values, dtype=float)
+    if times.ndim != 1 or values.shape != (times.shape[0], len(PARAMETERS)):
+        raise IntraoralError(f"trajectories: times {times.shape} and values {values.shape}, expected (n,) and "
+                             f"(n, {len(PARAMETERS)})")
+    _check_values("trajectories", times, values)
+    return times, values
+
+
+def trajectories_to_csv(traj: Trajectories) -> str:
+    """CSV text: header ``time,JH,TB,TD,TT,TA,TW``; time to 1 µs, values to 6 decimals."""
+    times, values = _validated_arrays(traj)
+    body = io.StringIO()
+    np.savetxt(body, np.column_stack([times, values]), delimiter=",", fmt=["%.6f"] + ["%.6f"] * len(PARAMETERS))
+    text = body.getvalue().replace("-0.000000", "0.000000")
+    return ",".join(CSV_HEADER) + "\n" + text
+
+
+def write_trajectories(traj: Trajectories, path: str | os.PathLike) -> None:
+    """Write trajectories atomically as ``.csv``, ``.json`` or ``.npz`` (by extension).
+
+    JSON: ``{"parameters": [...], "frame_rate_hz": f, "time": [...], "values": [[6 numbers]...],
+    "provenance": [...], "timeline": {...} | null}``; NPZ: arrays ``times_s``, ``values``,
+    ``parameters`` and JSON strings ``provenance`` and ``timeline``. CSV keeps only times and values.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in _TRAJECTORY_SUFFIXES:
+        raise IntraoralError(f"{path}: unknown trajectory file type {path.suffix or '(none)'!r}: expected .csv, "
+                             f".json or .npz")
+    times, values = _validated_arrays(traj)
+    if suffix == ".csv":
+        write_text_atomic(path, trajectories_to_csv(traj))
+        return
+    timeline_json = _timeline_json(traj.timeline) if traj.timeline is not None and traj.timeline.phones else ""
+    provenance = json.dumps(traj.provenance, ensure_ascii=False, default=_json_default)
+    if suffix == ".json":
+        rate = 1.0 / float(np.median(np.diff(times))) if times.shape[0] > 1 else None
+        lines = ["{", f' "parameters": {json.dumps(list(PARAMETERS))},',
+                 f' "frame_rate_hz": {json.dumps(round(rate, 6) if rate else None)},',
+                 f' "time": {json.dumps(times.tolist())},',
+                 ' "values": [',
+                 ",\n".join("  " + json.dumps(row) for row in values.tolist()),
+                 " ],",
+                 f' "provenance": {provenance},',
+                 f' "timeline": {timeline_json.strip() if timeline_json else "null"}',
+                 "}"]
+        write_text_atomic(path, "\n".join(lines) + "\n")
+        return
+    with atomic_output(path) as tmp:
+        with open(tmp, "wb") as handle:
+            np.savez_compressed(handle, times_s=times, values=values, parameters=np.array(PARAMETERS),
+                                provenance=np.array(provenance), timeline=np.array(timeline_json))
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+# --------------------------------------------------------------------------------------------------
+# Conversion (intraoral convert)
+
+
+def _json_is_timeline(path: Path) -> bool:
+    text = decode_text_file(_read_bytes(path), path)
+    match = re.search(r'"(phones|values|time|parameters)"\s*:', text)
+    return match is None or match.group(1) == "phones"
+
+
+def convert_file(input_path: str | os.PathLike, output_path: str | os.PathLike, fmt: str | None = None) -> str:
+    """Convert a timeline file (json/TextGrid/pho) or a trajectory file (csv/json/npz) by extension.
+
+    Returns ``"timeline"`` or ``"trajectories"``. A .json input is a timeline when it has ``phones``.
+    """
+    source, target = Path(input_path), Path(output_path)
+    suffix, out_suffix = source.suffix.lower(), target.suffix.lower()
+    if suffix in (".textgrid", ".pho") or (suffix == ".json" and _json_is_timeline(source)):
+        timeline = read_timeline(source)
+        if fmt is None and out_suffix not in _TIMELINE_SUFFIXES:
+            raise IntraoralError(f"{target}: a timeline converts to .json, .TextGrid or .pho, not "
+                                 f"{target.suffix or '(no extension)'!r}")
+        write_timeline(timeline, target, fmt)
+        return "timeline"
+    if suffix in _TRAJECTORY_SUFFIXES:
+        trajectories = read_trajectories(source)
+        if out_suffix not in _TRAJECTORY_SUFFIXES:
+            raise IntraoralError(f"{target}: trajectories convert to .csv, .json or .npz, not "
+                                 f"{target.suffix or '(no extension)'!r}")
+        write_trajectories(trajectories, target)
+        return "trajectories"
+    raise IntraoralError(f"{source}: unknown file type {source.suffix or '(none)'!r}: expected a timeline "
+                         f"(.json, .TextGrid, .pho) or trajectories (.csv, .json, .npz)")
