@@ -168,7 +168,7 @@ class _Span:
         return 0.5 * (self.start + self.end)
 
 
-def _syllabify(phones: list[str]) -> list[int]:
+def syllabify(phones: list[str]) -> list[int]:
     """Syllable number (0-based) of each phone of one word: one syllable per vowel, maximal legal onset."""
     vowels = [i for i, p in enumerate(phones) if features(p).is_vowel]
     if len(vowels) <= 1:
@@ -266,7 +266,7 @@ def _assemble(path, phones: list[_Span], words: list[_Span] | None, syllables: l
             members = [k for k, wk in enumerate(word_of_phone) if wk == w]
             if not members:
                 continue
-            numbers = _syllabify([phones[k].label for k in members])
+            numbers = syllabify([phones[k].label for k in members])
             base = len(timed_syllables)
             for n in range(max(numbers) + 1):
                 ks = [k for k, m in zip(members, numbers) if m == n]
@@ -387,12 +387,12 @@ def _check_order(path, spans: list[_Span], what: str) -> None:
     for number, span in enumerate(spans):
         where = located(path, span.line)
         if span.start < 0:
-            raise IntraoralError(f"{where}: {what} {number} starts at {span.start:g} s, expected a time >= 0")
+            raise IntraoralError(f"{where}: {what}[{number}] starts at {span.start:g} s, expected a time >= 0")
         if span.end <= span.start:
-            raise IntraoralError(f"{where}: {what} {number}: end {span.end:g} s is not after start {span.start:g} s "
+            raise IntraoralError(f"{where}: {what}[{number}]: end {span.end:g} s is not after start {span.start:g} s "
                                  f"(expected increasing times)")
         if span.start < previous_end - 1e-9:
-            raise IntraoralError(f"{where}: {what} {number} starts at {span.start:g} s, before the previous one ends "
+            raise IntraoralError(f"{where}: {what}[{number}] starts at {span.start:g} s, before the previous one ends "
                                  f"({previous_end:g} s): expected non-overlapping times in order")
         previous_end = span.end
 
@@ -430,7 +430,7 @@ def _timeline_from_json_data(data, text: str, path) -> Timeline:
             raise IntraoralError(f"{f.where(item)}: {what}: 'accent' should be 1, 2 or null, found {accent!r}")
         words.append(_Span(f.string(item, "text", what), f.number(item, "start", what), f.number(item, "end", what),
                            _line_at(text, item), {"accent": accent}))
-    _check_order(path, words, "word")
+    _check_order(path, words, "words")
 
     syllables = []
     for k, item in enumerate(syllable_items):
@@ -474,7 +474,7 @@ def _timeline_from_json_data(data, text: str, path) -> Timeline:
             extra["pitch"] = tuple((float(a), float(b)) for a, b in pitch)
         spans.append(_Span(phone, f.number(item, "start", what), f.number(item, "end", what), line, extra))
         links.append((word, syllable))
-    _check_order(path, spans, "phone")
+    _check_order(path, spans, "phones")
 
     if not word_items:
         return _assemble(path, _fill_gaps(spans), None, None)
@@ -822,12 +822,12 @@ def _check_values(path, times: np.ndarray, values: np.ndarray, lines: np.ndarray
             row = int(not_increasing[0]) + 1
             raise IntraoralError(f"{where(row, 0)}: time {times[row]:g} s at row {row + 1} is not after the previous "
                                  f"{times[row - 1]:g} s (expected increasing times)")
-        step = float(np.median(steps))
+        step = float(steps[0])
         uneven = np.flatnonzero(np.abs(steps - step) > max(1e-6, 1e-3 * step))
         if uneven.size:
             row = int(uneven[0]) + 1
             raise IntraoralError(f"{where(row, 0)}: time {times[row]:g} s at row {row + 1}: the step from the previous "
-                                 f"row is {steps[row - 1]:g} s, expected a uniform step of {step:g} s")
+                                 f"row is {steps[row - 1]:g} s, expected the uniform step of the first rows, {step:g} s")
 
 
 def _read_trajectories_csv(path: Path, text: str) -> Trajectories:
