@@ -630,7 +630,7 @@ def _timeline_from_textgrid(grid: TextGrid, path) -> Timeline:
     words = syllables = None
     if "words" in roles:
         words = [_Span(iv.text.strip(), iv.xmin, iv.xmax, iv.line) for iv in roles["words"].intervals
-                 if _lookup(iv.text.strip()) != PAUSE and iv.text.strip()]
+                 if _lookup(iv.text.strip()) != PAUSE and iv.text.strip()] or None
     if "syllables" in roles:
         if words is None:
             raise IntraoralError(f"{located(path, roles['syllables'].line)}: tier {roles['syllables'].name!r} has "
@@ -722,8 +722,10 @@ def timeline_to_textgrid(timeline: Timeline) -> TextGrid:
     """
     _check_timeline(timeline)
     xmin, xmax = timeline.phones[0].start, timeline.phones[-1].end
-    tiers = [_covering_tier("words", xmin, xmax, [(w.start, w.end, w.text) for w in timeline.words])]
-    if timeline.syllables:
+    tiers = []
+    if timeline.words:
+        tiers.append(_covering_tier("words", xmin, xmax, [(w.start, w.end, w.text) for w in timeline.words]))
+    if timeline.syllables and timeline.words:
         carriers = _accent_carriers(timeline)
         tiers.append(_covering_tier("syllables", xmin, xmax,
                                     [(s.start, s.end, _syllable_label(timeline, k, carriers))
