@@ -323,6 +323,21 @@ def _located_json(text: str, path):
         raise IntraoralError(f"{located(path, exc.lineno, exc.colno)}: invalid JSON: {exc.msg}") from None
 
 
+def _build_from_json(text: str, path, build):
+    """``build(data)`` on quickly parsed JSON; when the data is bad, again on position-tracking JSON
+    so the error can name the line (the slow pure-Python parse only runs for bad input)."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError:
+        data = None
+    else:
+        try:
+            return build(data)
+        except IntraoralError:
+            pass
+    return build(_located_json(text, path))
+
+
 def _line_at(text: str, value) -> int | None:
     offset = getattr(value, "offset", None)
     return None if offset is None else text.count("\n", 0, offset) + 1
@@ -571,7 +586,7 @@ def read_timeline(path: str | os.PathLike) -> Timeline:
 def parse_timeline_text(text: str, fmt: str, path="<text>") -> Timeline:
     """Parse timeline ``text`` in ``fmt`` (json, textgrid, pho); ``path`` names it in messages."""
     if fmt == "json":
-        return _timeline_from_json_data(_located_json(text, path), text, path)
+        return _build_from_json(text, path, lambda data: _timeline_from_json_data(data, text, path))
     if fmt in ("textgrid", "textgrid-short"):
         return _timeline_from_textgrid(parse_textgrid(text, path), path)
     if fmt == "pho":
@@ -881,7 +896,10 @@ def _read_trajectories_csv(path: Path, text: str) -> Trajectories:
 
 
 def _read_trajectories_json(path: Path, text: str) -> Trajectories:
-    data = _located_json(text, path)
+    return _build_from_json(text, path, lambda data: _trajectories_from_json_data(data, text, path))
+
+
+def _trajectories_from_json_data(data, text: str, path) -> Trajectories:
     f = _JsonFields(text, path)
     if not isinstance(data, dict):
         raise IntraoralError(f"{located(path, 1)}: expected a JSON object with 'parameters', 'time' and 'values'")
