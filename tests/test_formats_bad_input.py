@@ -159,3 +159,15 @@ def test_writers_leave_no_file_on_bad_data(tmp_path):
         with pytest.raises(IntraoralError, match="phones must be contiguous"):
             write_timeline(overlapping, tmp_path / f"x{suffix}")
     assert not list(tmp_path.iterdir())
+
+
+def test_timeline_and_trajectory_json_are_not_confused(tmp_path):
+    with pytest.raises(IntraoralError, match=r"out_of_range.json:1: this is a trajectories file, expected a timeline"):
+        read_timeline(DATA / "out_of_range.json")
+    with pytest.raises(IntraoralError, match=r"sju_sjosjuka.json:1: this is a timeline file, expected trajectories"):
+        read_trajectories(DATA / "sju_sjosjuka.json")
+    path = tmp_path / "t.json"
+    write_trajectories(Trajectories(np.arange(4) / 100, np.zeros((4, 6))), path)
+    done = run_cli("convert", str(path), "-o", str(tmp_path / "t.csv"))
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "t.csv").read_text().splitlines()[0] == "time,JH,TB,TD,TT,TA,TW"
