@@ -1,0 +1,161 @@
+"""The Swedish front end: text -> :class:`~synth.types.Utterance` (words, syllables, phones, stress,
+quantity, word accent, phrases).
+
+Order of work, and why:
+
+1. normalise the text (:mod:`synth.normalise`): numbers and abbreviations become words, punctuation
+   becomes phrase breaks, unreadable characters are refused with their position;
+2. look every word up in the user lexicons (latest first) and then the project lexicon
+   (:mod:`lexicon`): these are hand-made and win over any rule;
+3. send all remaining distinct words to espeak-ng in one batched call (:mod:`synth.espeak_phonemes`)
+   and repair its output (:mod:`synth.syllabify`, ``rules/repair.txt``): sj-sound, retroflexes, length,
+   English switches, then syllabify, quantity and accent;
+4. connected-speech retroflexion across word boundaries inside each phrase (``för sent``).
+
+Analyses are cached per distinct word, so a long text costs time in proportion to its length.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Iterable
+
+import lexicon as lexicon_package
+from synth import phoneset
+from synth.errors import IntraoralError
+from synth.espeak_phonemes import phonemize_words
+from synth.normalise import LETTER_NAMES, normalise
+from synth.syllabify import enforce_quantity, format_word, from_espeak, repair_rules
+from synth.types import Syllable, Utterance, Word
+
+_espeak_analyses: dict[str, tuple[tuple[tuple[tuple[str, ...], int], ...], int | None, str]] = {}
+_MAX_CACHED = 200_000
+
+
+def _load_user_lexicons(paths: Iterable[str | os.PathLike]) -> dict:
+    merged: dict = {}
+    for path in paths:
+        merged.update(lexicon_package.load_lexicon(Path(path)))
+    return merged
+
+
+def _espeak_analysis(words: set[str]) -> None:
+    """Analyse the words not yet cached with one batched espeak-ng call (chunked inside)."""
+    missing = [w for w in words if w not in _espeak_analyses]
+    if not missing:
+        return
+    if len(_espeak_analyses) + len(missing) > _MAX_CACHED:
+        _espeak_analyses.clear()
+    tokens = phonemize_words(missing)
+    for word in missing:
+        syllables, accent, switched = from_espeak(word, tokens[word])
+        if not syllables:
+            syllables, accent = _spelt(word)
+            source = "rules"
+        else:
+            source = "espeak-en" if switched else "espeak"
+        _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in syllables), accent, source)
+
+
+def _spelt(word: str) -> tuple[list[Syllable], int | None]:
+    """A word espeak-ng gives no vowel for: its letters' names, as one word of stressed syllables."""
+    names = [LETTER_NAMES.get(c) for c in word if c in LETTER_NAMES]
+    if not names:
+        raise IntraoralError(f"word {word!r}: cannot find a pronunciation")
+    lex = lexicon_package.project_lexicon()
+    syllables: list[Syllable] = []
+    for name in names:
+        entry = lex.get(name)
+        if entry is None:
+            raise IntraoralError(f"word {word!r}: no lexicon entry for the letter name {name!r}")
+        syllables.extend(entry.fresh_syllables())
+    # last letter carries the primary stress, earlier ones secondary (S V T -> ˌɛsː.ˌveː.ˈteː)
+    stressed = [s for s in syllables if s.stress]
+    for s in stressed:
+        s.stress = 2
+    if stressed:
+        stressed[-1].stress = 1
+    return syllables, 1 if stressed else None
+
+
+def analyse(text: str, *, user_lexicons: Iterable[str | os.PathLike] = ()) -> Utterance:
+    """Analyse Swedish ``text`` into an :class:`Utterance`: words in input order, each with syllables
+    (phones of ``rules/phones.txt``, stress 0/1/2), word accent (1, 2, or ``None`` for unstressed
+    function words), its source and its character span; phrases as half-open word ranges.
+
+    ``user_lexicons`` are lexicon files (format: :mod:`lexicon`) consulted before the shipped one,
+    the last given first. Raises :class:`IntraoralError` for a character it cannot read (naming its
+    position), a bad user lexicon line (``file:line:column``), or text with no words to speak.
+    """
+    if text is None:
+        raise IntraoralError("no text given")
+    user = _load_user_lexicons(user_lexicons)
+    project = lexicon_package.project_lexicon()
+
+    def known(word: str) -> bool:
+        return word in user or word in project
+
+    phrases = normalise(text, known=known)
+    if not phrases:
+        what = "is empty" if not text.strip() else "has only punctuation or symbols"
+        raise IntraoralError(f"the text {what}: there are no words to speak")
+    oov = {w for phrase in phrases for w, _ in phrase if w not in user and w not in project}
+    _espeak_analysis(oov)
+
+    words: list[Word] = []
+    ranges: list[tuple[int, int]] = []
+    for phrase in phrases:
+        first = len(words)
+        for spelling, span in phrase:
+            entry = user.get(spelling)
+            if entry is not None:
+                syllables, accent, source = entry.fresh_syllables(), entry.accent, "user"
+            else:
+                entry = project.get(spelling)
+                if entry is not None:
+                    syllables, accent, source = entry.fresh_syllables(), entry.accent, "lexicon"
+                else:
+                    stored, accent, source = _espeak_analyses[spelling]
+                    syllables = [Syllable(phones=list(p), stress=s) for p, s in stored]
+            words.append(Word(text=spelling, syllables=syllables, accent=accent, source=source, span=span))
+        _connected_retroflexion(words[first:])
+        ranges.append((first, len(words)))
+    return Utterance(text=text, words=words, phrases=ranges)
+
+
+def _connected_retroflexion(words: list[Word]) -> None:
+    """Across word boundaries inside a phrase: final r + initial t d n s l -> ʈ ɖ ɳ ʂ ɭ (in place).
+
+    ``är det`` -> ɛː ɖeː, ``för sent`` -> fœː ʂeːnt; the r is taken up by the retroflex. A long rː
+    (dörr) is left alone. Dentals right after the new retroflex become retroflex too (för stor).
+    """
+    rules = repair_rules()
+    fusion = rules["retroflex"]
+    spread = rules["spread"]
+    for left, right in zip(words, words[1:]):
+        last = left.syllables[-1].phones
+        first = right.syllables[0].phones
+        if last[-1] != "r" or len(last) < 2 or not first:
+            continue
+        target = fusion.get(("r", phoneset.base_symbol(first[0])))
+        if not target:
+            continue
+        first[0] = phoneset.lengthen(target[0]) if phoneset.is_long(first[0]) else target[0]
+        for k in range(1, len(first)):
+            new = spread.get((phoneset.base_symbol(first[k]),))
+            if not new:
+                break
+            first[k] = phoneset.lengthen(new[0]) if phoneset.is_long(first[k]) else new[0]
+        del last[-1]
+        enforce_quantity(left.syllables)
+
+
+def format_utterance(u: Utterance) -> str:
+    """The text form: one line per phrase, words separated by spaces, each in the word notation of
+    :mod:`synth.syllabify` (``²ˈflɪkː.a ˈhanː.dən``: ``.`` between syllables, ``ˈ``/``ˌ`` stress,
+    ``²`` before a word with accent 2; accent 1 is unmarked). Ends with a newline."""
+    lines = []
+    for start, end in u.phrases:
+        lines.append(" ".join(format_word(w.syllables, w.accent) for w in u.words[start:end]))
+    return "\n".join(lines) + "\n" if lines else ""

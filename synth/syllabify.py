@@ -1,0 +1,504 @@
+"""Syllables, stress, quantity and word accent for Swedish words, and the word notation.
+
+The **word notation** is shared by the lexicon files, ``intraoral phonemes`` text output and the test
+data: phones of the set written one after another (``ː`` marks length), syllables separated by ``.``,
+``ˈ`` before a syllable with primary stress and ``ˌ`` before one with secondary stress, and ``²``
+before a word with accent 2. A word with a primary stress and no ``²`` has accent 1; a word with no
+primary stress is unaccented (a function word). Examples: ``²ˈflɪkː.a`` (flicka), ``ˈhanː.dən``
+(handen), ``ɔk`` (och). Spaces between phones are allowed.
+
+The rules come from ``rules/onsets.txt`` (maximal onset), ``rules/repair.txt`` (espeak-ng repairs)
+and ``rules/accent.txt`` (accent 1/2 for words the lexicon does not know).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+from rules import read_rule_text, rule_file
+from synth import phoneset
+from synth.errors import IntraoralError
+from synth.types import Syllable
+
+PRIMARY = "ˈ"
+SECONDARY = "ˌ"
+ACCENT2 = "²"
+BOUNDARY = "."
+
+
+# --------------------------------------------------------------------------------------------------
+# Phone-set helpers (cached: these run for every phone of every word)
+
+
+@lru_cache(maxsize=None)
+def is_vowel(phone: str) -> bool:
+    return phoneset.is_vowel(phone)
+
+
+@lru_cache(maxsize=None)
+def is_long(phone: str) -> bool:
+    return phoneset.is_long(phone)
+
+
+@lru_cache(maxsize=1)
+def _symbols_longest_first() -> tuple[str, ...]:
+    symbols = set(phoneset.phone_table())
+    symbols |= {s + phoneset.LENGTH_MARK for s in phoneset.consonants()}
+    return tuple(sorted(symbols, key=len, reverse=True))
+
+
+# --------------------------------------------------------------------------------------------------
+# The word notation
+
+
+class NotationError(ValueError):
+    """A word notation that cannot be read; ``column`` is 1-based within the notation."""
+
+    def __init__(self, column: int, message: str):
+        super().__init__(message)
+        self.column = column
+        self.message = message
+
+
+def parse_notation(notation: str) -> tuple[list[Syllable], int | None]:
+    """Read the word notation (``²ˈflɪkː.a``) into syllables and the accent (1, 2 or ``None``).
+
+    Checks that every phone is in the set, every syllable has exactly one vowel, there is at most one
+    primary stress, accent 2 has a syllable after the primary stress, and every stressed syllable has a
+    long vowel or a long consonant (complementary quantity). Raises :class:`NotationError`.
+    """
+    symbols = _symbols_longest_first()
+    text = notation
+    pos = 0
+    accent2 = False
+    if text.startswith(ACCENT2):
+        accent2 = True
+        pos = 1
+    syllables: list[Syllable] = []
+    columns: list[int] = []
+    current: list[str] = []
+    stress = 0
+    start_col = pos + 1
+    expecting_start = True
+
+    def close(col: int) -> None:
+        if not current:
+            raise NotationError(col, "empty syllable")
+        vowels = [p for p in current if is_vowel(p)]
+        if len(vowels) != 1:
+            raise NotationError(start_col, f"syllable {''.join(current)!r} has {len(vowels)} vowels, expected 1")
+        syllables.append(Syllable(phones=list(current), stress=stress))
+        columns.append(start_col)
+
+    while pos < len(text):
+        ch = text[pos]
+        if ch == " ":
+            pos += 1
+            continue
+        if ch in (PRIMARY, SECONDARY):
+            if not expecting_start or current:
+                raise NotationError(pos + 1, f"stress mark {ch!r} must begin a syllable")
+            stress = 1 if ch == PRIMARY else 2
+            pos += 1
+            continue
+        if ch == BOUNDARY:
+            close(pos + 1)
+            current = []
+            stress = 0
+            pos += 1
+            start_col = pos + 1
+            expecting_start = True
+            continue
+        if ch == ACCENT2:
+            raise NotationError(pos + 1, "accent mark '²' must come first, before the word")
+        for symbol in symbols:
+            if text.startswith(symbol, pos):
+                current.append(symbol)
+                pos += len(symbol)
+                expecting_start = False
+                break
+        else:
+            raise NotationError(pos + 1, f"{ch!r} (U+{ord(ch):04X}) is not a phone of the set (rules/phones.txt)")
+    close(len(text) + 1)
+    primaries = [i for i, s in enumerate(syllables) if s.stress == 1]
+    if len(primaries) > 1:
+        raise NotationError(columns[primaries[1]], "more than one primary stress 'ˈ'")
+    for syllable, col in zip(syllables, columns):
+        if syllable.stress and not has_quantity(syllable):
+            raise NotationError(col, f"stressed syllable {''.join(syllable.phones)!r} has neither a long "
+                                     "vowel nor a long consonant")
+    if not primaries:
+        if accent2:
+            raise NotationError(1, "accent 2 '²' needs a primary stress 'ˈ'")
+        return syllables, None
+    if accent2:
+        if primaries[0] == len(syllables) - 1:
+            raise NotationError(1, "accent 2 needs a syllable after the primary stress")
+        return syllables, 2
+    return syllables, 1
+
+
+def format_word(syllables: list[Syllable], accent: int | None) -> str:
+    """The word notation of a word: ``²ˈflɪkː.a``."""
+    marks = {0: "", 1: PRIMARY, 2: SECONDARY}
+    body = BOUNDARY.join(marks.get(s.stress, "") + "".join(s.phones) for s in syllables)
+    return (ACCENT2 if accent == 2 else "") + body
+
+
+def has_quantity(syllable: Syllable) -> bool:
+    """True when the syllable has a long vowel or a long consonant after its vowel."""
+    seen_vowel = False
+    for phone in syllable.phones:
+        if is_vowel(phone):
+            if is_long(phone):
+                return True
+            seen_vowel = True
+        elif seen_vowel and is_long(phone):
+            return True
+    return False
+
+
+# --------------------------------------------------------------------------------------------------
+# Rule files
+
+
+def _rule_lines(name: str):
+    """(line number, text without comment) of the non-empty lines of a rule file."""
+    for number, raw in enumerate(read_rule_text(name).splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if line:
+            yield number, line
+
+
+@lru_cache(maxsize=1)
+def legal_onsets() -> frozenset[tuple[str, ...]]:
+    """The legal onsets of ``rules/onsets.txt`` as phone tuples."""
+    onsets = set()
+    for number, line in _rule_lines("onsets.txt"):
+        phones = tuple(line.split())
+        for p in phones:
+            if not phoneset.is_phone(p) or is_vowel(p):
+                raise IntraoralError(f"{rule_file('onsets.txt')}:{number}:1: {p!r} is not a consonant of the set")
+        onsets.add(phones)
+    return frozenset(onsets)
+
+
+@lru_cache(maxsize=1)
+def repair_rules() -> dict[str, dict[tuple[str, ...], tuple[str, ...]]]:
+    """The sections of ``rules/repair.txt``: ``{section: {left phones: right phones}}``."""
+    sections: dict[str, dict[tuple[str, ...], tuple[str, ...]]] = {}
+    current = None
+    path = rule_file("repair.txt")
+    for number, line in _rule_lines("repair.txt"):
+        if line.startswith("[") and line.endswith("]"):
+            current = sections.setdefault(line[1:-1].strip(), {})
+            continue
+        if current is None or "->" not in line:
+            raise IntraoralError(f"{path}:{number}:1: expected '[section]' or 'left -> right'")
+        left, right = (part.split() for part in line.split("->", 1))
+        right = [] if right == ["-"] else right
+        for p in right:
+            if not phoneset.is_phone(p):
+                raise IntraoralError(f"{path}:{number}:{line.index('->') + 3}: {p!r} is not a phone of the set")
+        current[tuple(left)] = tuple(right)
+    return sections
+
+
+@dataclass(frozen=True)
+class AccentRule:
+    conditions: tuple[tuple[str, str], ...]
+    accent: int | None
+    line: int
+
+
+@lru_cache(maxsize=1)
+def accent_rules() -> tuple[AccentRule, ...]:
+    """The rules of ``rules/accent.txt`` in order."""
+    known = {"unstressed", "syllables", "primary", "compound", "ending", "prefix"}
+    rules = []
+    path = rule_file("accent.txt")
+    for number, line in _rule_lines("accent.txt"):
+        if "->" not in line:
+            raise IntraoralError(f"{path}:{number}:1: expected 'conditions -> accent'")
+        left, right = line.split("->", 1)
+        right = right.strip()
+        if right not in ("1", "2", "none"):
+            raise IntraoralError(f"{path}:{number}:{line.index('->') + 3}: accent must be 1, 2 or none")
+        conditions = []
+        for item in left.split():
+            key, _, value = item.partition("=")
+            if key not in known:
+                raise IntraoralError(f"{path}:{number}:{line.index(item) + 1}: unknown condition {key!r}")
+            conditions.append((key, value))
+        rules.append(AccentRule(tuple(conditions), None if right == "none" else int(right), number))
+    return tuple(rules)
+
+
+# --------------------------------------------------------------------------------------------------
+# Syllabification, quantity, accent
+
+
+def syllabify(phones: list[str], stresses: list[int]) -> list[Syllable]:
+    """Group phones into syllables by maximal onset (``rules/onsets.txt``).
+
+    ``stresses`` gives for each phone the stress (0, 1, 2) espeak-ng marked on it (only vowels count);
+    a syllable takes its vowel's stress. A long consonant never begins a syllable.
+    """
+    onsets = legal_onsets()
+    nuclei = [i for i, p in enumerate(phones) if is_vowel(p)]
+    if not nuclei:
+        return []
+    starts = [0]
+    for a, b in zip(nuclei, nuclei[1:]):
+        cluster = phones[a + 1:b]
+        onset_len = 0
+        for k in range(len(cluster), 0, -1):
+            candidate = tuple(cluster[len(cluster) - k:])
+            if candidate in onsets:
+                onset_len = k
+                break
+        starts.append(b - onset_len)
+    starts.append(len(phones))
+    syllables = []
+    for n, (s, e) in enumerate(zip(starts, starts[1:])):
+        syllables.append(Syllable(phones=list(phones[s:e]), stress=stresses[nuclei[n]]))
+    return syllables
+
+
+def vowel_index(syllable: Syllable) -> int:
+    for i, p in enumerate(syllable.phones):
+        if is_vowel(p):
+            return i
+    raise ValueError("syllable without vowel")
+
+
+def enforce_quantity(syllables: list[Syllable]) -> None:
+    """Swedish complementary quantity, in place.
+
+    A stressed syllable (primary or secondary) with a short vowel gets a long consonant: its first
+    coda consonant is lengthened; with no coda, the first consonant of the next syllable moves into
+    the coda as a long consonant (``flɪ.ka`` -> ``flɪkː.a``); at the end of the word the vowel is
+    lengthened instead (``[lengthen]`` of ``rules/repair.txt``). A long vowel is followed by a short
+    consonant (``V:C:`` is shortened to ``V:C``).
+    """
+    lengthen = repair_rules()["lengthen"]
+    for n, syllable in enumerate(syllables):
+        if not syllable.stress:
+            continue
+        phones = syllable.phones
+        v = vowel_index(syllable)
+        if is_long(phones[v]):
+            if v + 1 < len(phones) and is_long(phones[v + 1]):
+                phones[v + 1] = phoneset.shorten(phones[v + 1])
+            continue
+        if v + 1 < len(phones):
+            if not is_long(phones[v + 1]):
+                phones[v + 1] = phoneset.lengthen(phones[v + 1])
+            continue
+        following = syllables[n + 1] if n + 1 < len(syllables) else None
+        if following is not None and not is_vowel(following.phones[0]):
+            moved = following.phones.pop(0)
+            phones.append(phoneset.lengthen(moved))
+            continue
+        long_vowel = lengthen.get((phones[v],))
+        if long_vowel:
+            phones[v] = long_vowel[0]
+
+
+def choose_accent(spelling: str, syllables: list[Syllable]) -> int | None:
+    """Accent 1, 2 or ``None`` for a word the lexicon does not know, by ``rules/accent.txt``."""
+    stresses = [s.stress for s in syllables]
+    primary = stresses.index(1) if 1 in stresses else None
+    for rule in accent_rules():
+        if all(_condition_holds(key, value, spelling, stresses, primary) for key, value in rule.conditions):
+            accent = rule.accent
+            if accent == 2 and (primary is None or primary == len(syllables) - 1):
+                accent = 1 if primary is not None else None
+            if accent is not None and primary is None:
+                accent = None
+            return accent
+    return 1 if primary is not None else None
+
+
+def _condition_holds(key, value, spelling, stresses, primary) -> bool:
+    if key == "unstressed":
+        return primary is None
+    if primary is None:
+        return False
+    if key == "syllables":
+        return len(stresses) == int(value)
+    if key == "primary":
+        where = "first" if primary == 0 else "last" if primary == len(stresses) - 1 else "inner"
+        return where == value
+    if key == "compound":
+        return 2 in stresses[primary + 1:]
+    if key == "ending":
+        return spelling.endswith(tuple(value.split(",")))
+    if key == "prefix":
+        return spelling.startswith(tuple(value.split(",")))
+    return False
+
+
+# --------------------------------------------------------------------------------------------------
+# From espeak-ng tokens to syllables
+
+
+_VOWEL_LETTERS = set("aeiouyåäöéèêëüáàíóú")
+_DENTAL_LETTER = {"t": "t", "d": "d", "n": "n", "s": "s", "l": "l"}
+
+
+def espeak_to_phones(word: str, tokens: tuple[str, ...]) -> tuple[list[str], list[int], bool]:
+    """Map espeak-ng tokens to phones of the set with per-phone stress marks.
+
+    Returns ``(phones, stresses, switched)``: ``switched`` is True when espeak-ng read (part of) the
+    word as English. Raises :class:`IntraoralError` naming the word for a token with no mapping.
+    """
+    table = repair_rules()["tokens"]
+    phones: list[str] = []
+    stresses: list[int] = []
+    switched = False
+    pending = 0
+    for token in tokens:
+        if token.startswith("(") and token.endswith(")"):
+            switched = switched or token != "(sv)"
+            continue
+        stress = 0
+        while token and token[0] in (PRIMARY, SECONDARY):
+            stress = 1 if token[0] == PRIMARY else 2
+            token = token[1:]
+        if not token:
+            pending = stress
+            continue
+        stress = stress or pending
+        pending = 0
+        mapped = table.get((token,))
+        if mapped is None:
+            if phoneset.is_phone(token):
+                mapped = (token,)
+            else:
+                raise IntraoralError(f"word {word!r}: espeak-ng phone {token!r} has no mapping in rules/repair.txt")
+        for k, phone in enumerate(mapped):
+            # the stress goes on the first vowel the token produced
+            phones.append(phone)
+            stresses.append(stress if is_vowel(phone) else 0)
+            if is_vowel(phone):
+                stress = 0
+    return phones, stresses, switched
+
+
+def _merge_doubles(phones: list[str], stresses: list[int]) -> None:
+    """Identical neighbours: two consonants become one long one (ɡ ɡ -> ɡː), two vowels one vowel."""
+    i = 0
+    while i + 1 < len(phones):
+        a, b = phones[i], phones[i + 1]
+        if phoneset.base_symbol(a) == phoneset.base_symbol(b) and (is_vowel(a) == is_vowel(b)):
+            if is_vowel(a):
+                if a == b:
+                    stresses[i] = max(stresses[i], stresses[i + 1])
+                    del phones[i + 1], stresses[i + 1]
+                    continue
+            else:
+                phones[i] = phoneset.lengthen(a)
+                del phones[i + 1], stresses[i + 1]
+                continue
+        i += 1
+
+
+def _lower_before_r(phones: list[str]) -> None:
+    rules = repair_rules()["before-r"]
+    for i in range(len(phones) - 1):
+        if phoneset.base_symbol(phones[i + 1]) == "r":
+            new = rules.get((phones[i],))
+            if new:
+                phones[i] = new[0]
+
+
+def _restore_rt(word: str, phones: list[str], stresses: list[int]) -> None:
+    """Put back an r espeak-ng dropped before a dental (kort -> k ɔ t) where the spelling has it.
+
+    The spelling and the phones are aligned by vowel count: when both have the same number of vowels,
+    the consonant right after the k-th vowel phone corresponds to the letters after the k-th vowel letter.
+    """
+    letters = word
+    vowel_positions = [i for i, c in enumerate(letters) if c in _VOWEL_LETTERS]
+    phone_vowels = [i for i, p in enumerate(phones) if is_vowel(p)]
+    if len(vowel_positions) != len(phone_vowels):
+        return
+    inserts = []
+    for k, pos in enumerate(vowel_positions):
+        nxt = pos + 1
+        if nxt + 1 < len(letters) and letters[nxt] == "r" and letters[nxt + 1] in _DENTAL_LETTER:
+            dental = _DENTAL_LETTER[letters[nxt + 1]]
+            j = phone_vowels[k] + 1
+            if j < len(phones) and phoneset.base_symbol(phones[j]) == dental:
+                inserts.append(j)
+    for j in reversed(inserts):
+        phones.insert(j, "r")
+        stresses.insert(j, 0)
+
+
+def retroflex_fusion(phones: list[str], stresses: list[int] | None = None) -> None:
+    """r + t d n s l -> ʈ ɖ ɳ ʂ ɭ inside a phone list, then spread to following dentals (in place)."""
+    fusion = repair_rules()["retroflex"]
+    spread = repair_rules()["spread"]
+    retroflexes = {v[0] for v in fusion.values()}
+    i = 0
+    while i + 1 < len(phones):
+        if phones[i] in ("r", "rː"):
+            base = phoneset.base_symbol(phones[i + 1])
+            new = fusion.get(("r", base))
+            if new:
+                long = is_long(phones[i + 1]) or phones[i] == "rː"
+                phones[i + 1] = phoneset.lengthen(new[0]) if long else new[0]
+                del phones[i]
+                if stresses is not None:
+                    del stresses[i]
+                continue
+        i += 1
+    for i in range(1, len(phones)):
+        if phoneset.base_symbol(phones[i - 1]) in retroflexes:
+            new = spread.get((phoneset.base_symbol(phones[i]),))
+            if new:
+                phones[i] = phoneset.lengthen(new[0]) if is_long(phones[i]) else new[0]
+
+
+def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int | None, bool]:
+    """Syllables and accent of ``word`` from espeak-ng's tokens, repaired by ``rules/repair.txt``.
+
+    Returns ``(syllables, accent, switched)``; empty syllables when espeak-ng gave no vowel.
+    """
+    phones, stresses, switched = espeak_to_phones(word, tokens)
+    _merge_doubles(phones, stresses)
+    if not any(is_vowel(p) for p in phones):
+        return [], None, switched
+    _restore_rt(word, phones, stresses)
+    _lower_before_r(phones)
+    retroflex_fusion(phones, stresses)
+    # one primary stress: later primaries become secondary; none at all -> first syllable
+    seen = False
+    for i, s in enumerate(stresses):
+        if s == 1:
+            if seen:
+                stresses[i] = 2
+            seen = True
+    if not seen:
+        first = next(i for i, p in enumerate(phones) if is_vowel(p))
+        stresses[first] = 1
+    syllables = syllabify(phones, stresses)
+    schwa = repair_rules()["stressed-schwa"]
+    shorten = repair_rules()["shorten"]
+    for syllable in syllables:
+        v = vowel_index(syllable)
+        if syllable.stress and (syllable.phones[v],) in schwa:
+            syllable.phones[v] = schwa[(syllable.phones[v],)][0]
+        elif not syllable.stress and is_long(syllable.phones[v]):
+            coda = syllable.phones[v + 1:]
+            if coda and coda != ["r"]:
+                syllable.stress = 2  # a closed long syllable keeps its length: a compound part (-het, -lek)
+            else:
+                syllable.phones[v] = shorten[(syllable.phones[v],)][0]
+    enforce_quantity(syllables)
+    accent = choose_accent(word, syllables)
+    return syllables, accent, switched
+
