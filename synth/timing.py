@@ -1,0 +1,194 @@
+"""Timing: an :class:`Utterance` -> a syllable-aware :class:`Timeline` (DESIGN section 6).
+
+Klatt-style durations from ``rules/durations.rules``: every phone has an inherent and a minimum
+duration; the matching context rules (stress, quantity, position in word and phrase, clusters,
+phrase-final lengthening) multiply the part above the minimum, and the speaking rate divides the
+whole::
+
+    duration_ms = (minimum + (inherent - minimum) * product(factors)) / rate
+
+Pauses ``_`` go between phrases (longer after ``. ! ?``) and at both ends of the utterance.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from rules.loader import PHRASE_BOUNDARY, WORD_BOUNDARY, DurationRules, Slot, load_duration_rules, phone_features
+from synth.errors import IntraoralError
+from synth.phoneset import PAUSE, is_vowel
+from synth.types import Timeline, TimedPhone, TimedSyllable, TimedWord, Utterance
+
+RATE_RANGE = (0.2, 5.0)
+"""Allowed speaking-rate factors (1.0 normal, 2.0 twice as fast)."""
+
+_SENTENCE_END = re.compile(r"[.!?]")
+
+
+@dataclass
+class PhoneDuration:
+    """How one phone's duration came about (for phoneticians' tests and debugging)."""
+
+    phone: str
+    word: int | None
+    syllable: int | None
+    inherent_ms: float
+    minimum_ms: float
+    factors: list[tuple[str, float]]
+    """(rule, factor) of every matching context rule."""
+    duration_ms: float
+    """Final duration at the given rate."""
+    rule: str
+    """The inherent-duration rule (``durations.rules:LINE``) or the pause rule."""
+
+
+def check_rate(rate: float) -> float:
+    """Validate a speaking-rate factor; raise :class:`IntraoralError` when out of range."""
+    try:
+        value = float(rate)
+    except (TypeError, ValueError):
+        raise IntraoralError(f"rate {rate!r}: expected a number") from None
+    low, high = RATE_RANGE
+    if not (low <= value <= high) or math.isnan(value):
+        raise IntraoralError(f"rate {rate}: expected a speaking rate between {low:g} and {high:g}")
+    return value
+
+
+def utterance_slots(utterance: Utterance) -> tuple[list, list[tuple[int, int, int]]]:
+    """The rule-matching stream of an utterance and, per phone slot, (stream index, word, syllable).
+
+    The stream holds one :class:`~rules.loader.Slot` per phone with ``|`` between words and ``||``
+    between phrases and at both ends; syllable indices are global over the utterance.
+    """
+    phrases = utterance.phrases or ([(0, len(utterance.words))] if utterance.words else [])
+    stream: list = [PHRASE_BOUNDARY]
+    where: list[tuple[int, int, int]] = []
+    syllable_base = []
+    count = 0
+    for word in utterance.words:
+        syllable_base.append(count)
+        count += len(word.syllables)
+    for p_index, (first, end) in enumerate(phrases):
+        if p_index:
+            stream.append(PHRASE_BOUNDARY)
+        for w in range(first, end):
+            word = utterance.words[w]
+            if w > first:
+                stream.append(WORD_BOUNDARY)
+            word_phones = word.phones
+            position_in_word = 0
+            for s_index, syllable in enumerate(word.syllables):
+                nucleus = next((k for k, ph in enumerate(syllable.phones) if is_vowel(ph)), None)
+                for k, ph in enumerate(syllable.phones):
+                    feats = phone_features(ph)
+                    if nucleus is None or k < nucleus:
+                        place = "onset"
+                    elif k == nucleus:
+                        place = "nucleus"
+                    else:
+                        place = "coda"
+                    cluster = False
+                    if "consonant" in feats:
+                        for j in (position_in_word - 1, position_in_word + 1):
+                            if 0 <= j < len(word_phones) and not is_vowel(word_phones[j]):
+                                cluster = True
+                    slot = Slot(ph, feats, stress=syllable.stress, accent=word.accent, in_syllable=place,
+                                syllable_in_word=(s_index, len(word.syllables)),
+                                phrase_position=(w == first and s_index == 0,
+                                                 w == end - 1 and s_index == len(word.syllables) - 1),
+                                cluster=cluster)
+                    where.append((len(stream), w, syllable_base[w] + s_index))
+                    stream.append(slot)
+                    position_in_word += 1
+    stream.append(PHRASE_BOUNDARY)
+    return stream, where
+
+
+def _pause_kind(utterance: Utterance, last_word: int, next_word: int) -> str:
+    a, b = utterance.words[last_word].span, utterance.words[next_word].span
+    if a is not None and b is not None and _SENTENCE_END.search(utterance.text[a[1]:b[0]]):
+        return "sentence"
+    return "phrase"
+
+
+def explain_durations(utterance: Utterance, *, rate: float = 1.0,
+                      rules: DurationRules | None = None) -> list[PhoneDuration]:
+    """Every phone's and pause's duration with the rules that made it, in timeline order."""
+    rate = check_rate(rate)
+    if not utterance.words or not any(w.phones for w in utterance.words):
+        raise IntraoralError("nothing to time: the utterance has no phones")
+    rules = rules or load_duration_rules()
+    stream, where = utterance_slots(utterance)
+    phrases = utterance.phrases or [(0, len(utterance.words))]
+    phrase_of_word = {}
+    for p_index, (first, end) in enumerate(phrases):
+        for w in range(first, end):
+            phrase_of_word[w] = p_index
+
+    def pause(kind: str) -> PhoneDuration:
+        ms = rules.pauses_ms[kind] / rate
+        return PhoneDuration(PAUSE, None, None, rules.pauses_ms[kind], rules.pauses_ms[kind], [], ms,
+                             str(rules.pause_refs[kind]))
+
+    out: list[PhoneDuration] = []
+    if rules.pauses_ms["edge"] > 0:
+        out.append(pause("edge"))
+    previous_word = None
+    for position, word, syllable in where:
+        if previous_word is not None and phrase_of_word[word] != phrase_of_word[previous_word]:
+            kind = _pause_kind(utterance, previous_word, word)
+            if rules.pauses_ms[kind] > 0:
+                out.append(pause(kind))
+        previous_word = word
+        base = rules.inherent_for(stream, position)
+        factors = [(str(r.ref), r.factor) for r in rules.factors_for(stream, position)]
+        product = math.prod(f for _, f in factors)
+        ms = (base.minimum_ms + (base.inherent_ms - base.minimum_ms) * product) / rate
+        out.append(PhoneDuration(stream[position].symbol, word, syllable, base.inherent_ms, base.minimum_ms,
+                                 factors, ms, str(base.ref)))
+    if rules.pauses_ms["edge"] > 0:
+        out.append(pause("edge"))
+    return out
+
+
+def build_timeline(utterance: Utterance, *, rate: float = 1.0) -> Timeline:
+    """Time an utterance: phones and pauses with start/end in seconds, syllables and words linked.
+
+    ``rate`` scales the speaking rate (2.0 = twice as fast: every duration, pauses included, is
+    halved). ``Timeline.words`` carry the word accent, ``Timeline.syllables`` the stress; syllable
+    indices are global over the utterance. Raises :class:`IntraoralError` for an empty utterance,
+    an unknown phone or a rate outside :data:`RATE_RANGE`.
+    """
+    durations = explain_durations(utterance, rate=rate)
+    phones: list[TimedPhone] = []
+    clock_ms = 0.0
+    for item in durations:
+        start = clock_ms / 1000.0
+        clock_ms += item.duration_ms
+        phones.append(TimedPhone(item.phone, round(start, 6), round(clock_ms / 1000.0, 6), item.word, item.syllable))
+
+    syllable_words = [w for w, word in enumerate(utterance.words) for _ in word.syllables]
+    syllable_stress = [s.stress for word in utterance.words for s in word.syllables]
+    syllables = [TimedSyllable(0.0, 0.0, syllable_words[k], syllable_stress[k]) for k in range(len(syllable_words))]
+    words = [TimedWord(word.text, 0.0, 0.0, word.accent) for word in utterance.words]
+    seen_syllable, seen_word = set(), set()
+    for p in phones:
+        if p.syllable is not None:
+            s = syllables[p.syllable]
+            if p.syllable not in seen_syllable:
+                s.start = p.start
+                seen_syllable.add(p.syllable)
+            s.end = p.end
+        if p.word is not None:
+            w = words[p.word]
+            if p.word not in seen_word:
+                w.start = p.start
+                seen_word.add(p.word)
+            w.end = p.end
+    # a syllable or word without phones gets a zero-length interval where it stands
+    for index, s in enumerate(syllables):
+        if index not in seen_syllable:
+            s.start = s.end = words[s.word].end if s.word in seen_word else 0.0
+    return Timeline(phones=phones, words=words, syllables=syllables)
