@@ -901,8 +901,10 @@ def target_table(path: str | os.PathLike | None = None) -> dict[str, dict[str, t
 
 
 def _format_value(value: float) -> str:
-    text = f"{value:.3f}".rstrip("0")
-    return text + "0" if text.endswith(".") else text
+    text = f"{value:.2f}"
+    if float(text) != round(value, 4):
+        text = f"{value:.4f}".rstrip("0")
+    return text
 
 
 def rewrite_targets(path: str | os.PathLike | None,
@@ -926,18 +928,24 @@ def rewrite_targets(path: str | os.PathLike | None,
         block = next((b for b in rules.blocks if b.header.is_plain and b.header.selector.kind == "phones"
                       and b.header.selector.phones == frozenset({phone})), None)
         if block is None:
-            raise IntraoralError(f"{target_path}: no block 'phone {phone}' to rewrite")
+            group = [b for b in rules.blocks if b.header.is_plain and b.header.selector.kind == "phones"
+                     and phone in b.header.selector.phones]
+            if not group:
+                raise IntraoralError(f"{target_path}: no block 'phone {phone}' to rewrite")
+            # the phone shares a block (phone p,b,m): add its own block after it, which overrides it
+            after = _block_end(rules, group[-1], len(lines))
+            new_lines = [f"phone {phone}              # tuned: refines 'phone {group[-1].header.text}' above"]
+            for parameter, values in params.items():
+                value_text = _checked_values(target_path, phone, parameter, values)
+                line = f"  {parameter}  {'' if value_text.startswith('-') else ' '}{value_text}"
+                inherited = group[-1].targets.get(parameter)
+                if inherited is not None and inherited.onset is not None and inherited.resistance != 1.0:
+                    line = f"{line:<21}resist {inherited.resistance:.2f}"
+                new_lines.append(line)
+            inserts.setdefault(after, []).extend(new_lines)
+            continue
         for parameter, values in params.items():
-            if parameter not in PARAMETERS:
-                raise IntraoralError(f"{target_path}: unknown parameter {parameter!r}; expected one of "
-                                     f"{' '.join(PARAMETERS)}")
-            onset, offset = values
-            for v in (onset, offset):
-                if v is not None and not (-TARGET_LIMIT <= float(v) <= TARGET_LIMIT):
-                    raise IntraoralError(f"{target_path}: {phone} {parameter}: value {v} out of range "
-                                         f"[{-TARGET_LIMIT:g}, {TARGET_LIMIT:g}]")
-            new_values = _format_value(float(onset)) + (f" -> {_format_value(float(offset))}"
-                                                          if offset is not None else "")
+            new_values = _checked_values(target_path, phone, parameter, values)
             target = block.targets.get(parameter)
             if target is not None:
                 index = target.ref.line - 1
@@ -948,12 +956,30 @@ def rewrite_targets(path: str | os.PathLike | None,
                 if block.targets:
                     sample = lines[max(t.ref.line for t in block.targets.values()) - 1]
                     indent = sample[: len(sample) - len(sample.lstrip())]
-                inserts.setdefault(last, []).append(f"{indent}{parameter:<4}{new_values}")
+                sign_pad = "" if new_values.startswith("-") else " "
+                inserts.setdefault(last, []).append(f"{indent}{parameter}  {sign_pad}{new_values}")
     for after in sorted(inserts, reverse=True):
         lines[after:after] = inserts[after]
     new_text = "\n".join(lines)
     parse_target_rules(target_path, new_text)
     write_text_atomic(target_path, new_text)
+
+
+def _checked_values(path: Path, phone: str, parameter: str, values) -> str:
+    """Validate ``(onset, offset_or_None)`` and format it as the rule file writes it."""
+    if parameter not in PARAMETERS:
+        raise IntraoralError(f"{path}: unknown parameter {parameter!r}; expected one of {' '.join(PARAMETERS)}")
+    onset, offset = values
+    for v in (onset, offset):
+        if v is not None and not (-TARGET_LIMIT <= float(v) <= TARGET_LIMIT):
+            raise IntraoralError(f"{path}: {phone} {parameter}: value {v} out of range "
+                                 f"[{-TARGET_LIMIT:g}, {TARGET_LIMIT:g}]")
+    return _format_value(float(onset)) + (f" -> {_format_value(float(offset))}" if offset is not None else "")
+
+
+def _block_end(rules: TargetRules, block: TargetBlock, n_lines: int) -> int:
+    """The 1-based line number of a block's last parameter line (or its header)."""
+    return max([t.ref.line for t in block.targets.values()] + [block.ref.line])
 
 
 def _replace_values(line: str, parameter: str, new_values: str) -> str:
