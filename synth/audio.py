@@ -1,0 +1,99 @@
+"""Audio: the built-in formant voice on a Timeline, and WAV/FLAC reading and writing.
+
+One Timeline drives both sound and picture (DESIGN section 13): :func:`formant_voice` returns exactly
+``round(timeline.duration_s * sample_rate)`` samples, so the two cannot drift.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from synth import phoneset
+from synth.errors import IntraoralError
+from synth.types import Timeline
+
+DEFAULT_SAMPLE_RATE = 22050
+AUDIO_SUFFIXES = {".wav": "WAV", ".flac": "FLAC"}
+
+
+def _check_timeline(timeline: Timeline) -> None:
+    previous_end = None
+    for index, phone in enumerate(timeline.phones):
+        if phone.phone != phoneset.PAUSE and not phoneset.is_phone(phone.phone):
+            raise IntraoralError(f"timeline phone {index} ({phone.start:.3f} s): unknown phone {phone.phone!r}: "
+                                 "not in the Swedish phone set (rules/phones.txt)")
+        if not (np.isfinite(phone.start) and np.isfinite(phone.end)) or phone.end < phone.start:
+            raise IntraoralError(f"timeline phone {index} {phone.phone!r}: bad interval "
+                                 f"{phone.start!r}..{phone.end!r} s")
+        if previous_end is not None and phone.start < previous_end - 1e-6:
+            raise IntraoralError(f"timeline phone {index} {phone.phone!r}: starts at {phone.start:.3f} s, "
+                                 f"before the previous phone ends ({previous_end:.3f} s)")
+        previous_end = phone.end
+    if timeline.duration_s > 3600:
+        raise IntraoralError(f"timeline lasts {timeline.duration_s:.0f} s: longer than the 1 hour limit")
+
+
+def formant_voice(timeline: Timeline, *, sample_rate: int = DEFAULT_SAMPLE_RATE) -> np.ndarray:
+    """Speak ``timeline`` with the built-in Klatt-style formant voice.
+
+    Returns float32 mono samples in [-1, 1] [shape=(round(timeline.duration_s * sample_rate),)].
+    Deterministic: the same timeline and rate give byte-identical samples. Formant targets come
+    from ``rules/formants.rules``, F0 from :mod:`synth.prosody`.
+    Raises :class:`IntraoralError` for an unknown phone or a sample rate outside 8000..96000 Hz.
+    """
+    from synth.formant import control_tracks, load_formant_rules, synthesise
+
+    if isinstance(sample_rate, bool) or int(sample_rate) != sample_rate or not 8000 <= sample_rate <= 96000:
+        raise IntraoralError(f"sample rate {sample_rate!r} Hz: expected a whole number between 8000 and 96000")
+    sample_rate = int(sample_rate)
+    _check_timeline(timeline)
+    rules = load_formant_rules()
+    tracks = control_tracks(timeline, sample_rate, rules)
+    return synthesise(tracks, rules).astype(np.float32)
+
+
+def read_audio(path: str | os.PathLike) -> tuple[np.ndarray, int]:
+    """Read a WAV or FLAC file: ``(samples, rate)``; samples float32 mono [shape=(n,)] in [-1, 1].
+
+    Multi-channel files are mixed down to mono. Raises :class:`IntraoralError` naming the file when it
+    is missing, unreadable or not audio.
+    """
+    import soundfile
+
+    path = Path(path)
+    if not path.is_file():
+        raise IntraoralError(f"{path}: audio file not found")
+    try:
+        data, rate = soundfile.read(str(path), dtype="float32", always_2d=True)
+    except (RuntimeError, soundfile.LibsndfileError, TypeError, ValueError) as exc:
+        raise IntraoralError(f"{path}: cannot read audio ({str(exc).splitlines()[0] if str(exc) else 'not a sound file'})") from None
+    samples = data.mean(axis=1).astype(np.float32) if data.shape[1] > 1 else data[:, 0].copy()
+    return samples, int(rate)
+
+
+def write_audio(path: str | os.PathLike, samples: np.ndarray, rate: int) -> None:
+    """Write mono ``samples`` [shape=(n,)] (float, [-1, 1]) at ``rate`` Hz to ``path`` (.wav or .flac).
+
+    WAV is 16-bit PCM, FLAC 16-bit. The file is written atomically: a failure leaves no file.
+    Raises :class:`IntraoralError` for another suffix, a bad rate or an unwritable path.
+    """
+    import soundfile
+
+    from synth.atomic import atomic_output
+
+    path = Path(path)
+    fmt = AUDIO_SUFFIXES.get(path.suffix.lower())
+    if fmt is None:
+        raise IntraoralError(f"{path}: audio output must end in .wav or .flac")
+    if isinstance(rate, bool) or int(rate) != rate or not 1000 <= rate <= 384000:
+        raise IntraoralError(f"{path}: bad sample rate {rate!r} Hz")
+    samples = np.asarray(samples, dtype=np.float64)
+    if samples.ndim != 1:
+        raise IntraoralError(f"{path}: expected mono samples [shape=(n,)], got shape {samples.shape}")
+    if not np.all(np.isfinite(samples)):
+        raise IntraoralError(f"{path}: samples contain NaN or infinity")
+    with atomic_output(path) as tmp:
+        soundfile.write(str(tmp), np.clip(samples, -1.0, 1.0), int(rate), format=fmt, subtype="PCM_16")

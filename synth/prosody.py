@@ -1,0 +1,156 @@
+"""F0 contour of the built-in formant voice: Swedish word accents and phrase declination.
+
+Stockholm Swedish, after Bruce's model of Swedish intonation, simplified to what a citation-style
+reading needs:
+
+- **accent 1** (``anden`` 'the duck'): one early peak: F0 is high at the onset of the stressed
+  syllable and falls through its vowel (an early, pre-nuclear fall);
+- **accent 2** (``anden`` 'the spirit'): two peaks: a high fall placed later in the stressed syllable,
+  and a second rise later in the word (on the secondary-stressed syllable of a compound, otherwise
+  on the syllable after the stressed one), falling again at the word's end;
+- **declination**: within each phrase (a stretch between pauses ``_``) the baseline falls linearly,
+  and the phrase ends in a final low (``L%``).
+
+Words without an accent (unstressed function words) carry no peak. The contour is a baseline plus
+accent targets (offsets in Hz above the baseline) interpolated linearly and smoothed, so it is
+continuous everywhere, including through voiceless stretches and pauses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synth.types import Timeline
+
+BASELINE_START_HZ = 112.0
+"""Baseline F0 at the start of a phrase (a male voice)."""
+DECLINATION_HZ_PER_S = 9.0
+"""How fast the baseline falls within a phrase."""
+BASELINE_FLOOR_HZ = 88.0
+"""The baseline never falls below this."""
+FINAL_LOW_HZ = 80.0
+"""F0 at the end of every phrase (the boundary tone L%)."""
+FINAL_FALL_S = 0.18
+"""The final low is approached over this time before the phrase end."""
+ACCENT_PEAK_HZ = 30.0
+"""Height of an accent peak above the baseline."""
+ACCENT_VALLEY_HZ = -10.0
+"""Depth of the low after an accent's fall, relative to the baseline."""
+SECOND_PEAK_HZ = 24.0
+"""Height of accent 2's second peak above the baseline."""
+DOWNSTEP = 0.85
+"""Each further accented word in a phrase has its peaks scaled by this factor (the last one is not)."""
+SMOOTHING_S = 0.04
+"""Width of the moving average that rounds the corners of the target line."""
+
+
+def _phrases(timeline: Timeline) -> list[tuple[float, float]]:
+    """Time spans (s) of the stretches of speech between pauses."""
+    spans: list[tuple[float, float]] = []
+    start = None
+    for phone in timeline.phones:
+        if phone.phone == "_":
+            if start is not None:
+                spans.append((start, phone.start))
+                start = None
+        elif start is None:
+            start = phone.start
+    if start is not None:
+        spans.append((start, timeline.duration_s))
+    return spans
+
+
+def _word_syllables(timeline: Timeline, word_index: int) -> list:
+    return sorted((s for s in timeline.syllables if s.word == word_index), key=lambda s: s.start)
+
+
+def accent_targets(timeline: Timeline) -> list[tuple[float, float]]:
+    """Accent targets ``(time_s, offset_hz)`` above the baseline, in time order.
+
+    Accent 1 gives one peak near the onset of the stressed syllable and a valley late in it;
+    accent 2 a peak late in the stressed syllable, a valley at the next syllable's onset, a second
+    peak inside the word and a valley at the word's end.
+    """
+    phrases = _phrases(timeline)
+    targets: list[tuple[float, float]] = []
+    accented = [i for i, w in enumerate(timeline.words) if w.accent in (1, 2)]
+    # peaks of non-final accented words in a phrase are downstepped
+    scale: dict[int, float] = {}
+    for start, end in phrases:
+        inside = [i for i in accented if start - 1e-9 <= timeline.words[i].start < end]
+        for rank, i in enumerate(inside):
+            scale[i] = 1.0 if rank == len(inside) - 1 else DOWNSTEP ** (len(inside) - 1 - rank)
+    for i in accented:
+        word = timeline.words[i]
+        syllables = _word_syllables(timeline, i)
+        if not syllables:
+            continue
+        stressed_at = next((k for k, s in enumerate(syllables) if s.stress == 1),
+                           next((k for k, s in enumerate(syllables) if s.stress > 0), 0))
+        syl = syllables[stressed_at]
+        dur = max(syl.end - syl.start, 1e-3)
+        k = scale.get(i, 1.0)
+        later = syllables[stressed_at + 1:]
+        if word.accent == 1 or not later:
+            targets.append((syl.start + 0.12 * dur, k * ACCENT_PEAK_HZ))
+            targets.append((syl.start + 0.75 * dur, ACCENT_VALLEY_HZ))
+            continue
+        # accent 2: high fall in the stressed syllable, then a second rise later in the word
+        second = next((s for s in later if s.stress == 2), later[0])
+        second_dur = max(second.end - second.start, 1e-3)
+        targets.append((syl.start + 0.45 * dur, k * ACCENT_PEAK_HZ))
+        valley_t = min(syl.end + 0.05 * second_dur, second.start + 0.2 * second_dur) \
+            if second is later[0] else syl.end
+        targets.append((valley_t, ACCENT_VALLEY_HZ))
+        targets.append((second.start + 0.6 * second_dur, k * SECOND_PEAK_HZ))
+        targets.append((max(word.end - 0.02, second.start + 0.85 * second_dur), ACCENT_VALLEY_HZ * 0.5))
+    targets.sort(key=lambda t: t[0])
+    return targets
+
+
+def f0_contour(timeline: Timeline, times_s: np.ndarray) -> np.ndarray:
+    """F0 in Hz [shape=(n,)] at ``times_s`` [shape=(n,)] (seconds) for ``timeline``.
+
+    Baseline with declination per phrase, accent peaks from :func:`accent_targets`, a final low
+    at each phrase end; smoothed with a moving average of :data:`SMOOTHING_S`.
+    """
+    times_s = np.asarray(times_s, dtype=float)
+    if times_s.size == 0:
+        return np.zeros(0)
+    phrases = _phrases(timeline) or [(0.0, max(timeline.duration_s, 1e-3))]
+    # baseline: each phrase restarts at the top and declines; between phrases hold the last value
+    starts = np.array([p[0] for p in phrases])
+    which = np.clip(np.searchsorted(starts, times_s, side="right") - 1, 0, len(phrases) - 1)
+    phrase_start = starts[which]
+    phrase_end = np.array([p[1] for p in phrases])[which]
+    elapsed = np.clip(times_s, phrase_start, phrase_end) - phrase_start
+    baseline = np.maximum(BASELINE_START_HZ - DECLINATION_HZ_PER_S * elapsed, BASELINE_FLOOR_HZ)
+
+    targets = accent_targets(timeline)
+    if targets:
+        t_points = np.array([t for t, _ in targets])
+        v_points = np.array([v for _, v in targets])
+        # back to the baseline between words far apart and at the phrase edges
+        anchors_t = np.concatenate([starts, np.array([p[1] for p in phrases])])
+        anchors_v = np.zeros(anchors_t.size)
+        t_all = np.concatenate([t_points, anchors_t])
+        v_all = np.concatenate([v_points, anchors_v])
+        order = np.argsort(t_all, kind="stable")
+        offset = np.interp(times_s, t_all[order], v_all[order])
+    else:
+        offset = np.zeros_like(times_s)
+    f0 = baseline + offset
+
+    # final low: blend towards FINAL_LOW_HZ over the last FINAL_FALL_S of each phrase
+    to_end = phrase_end - times_s
+    blend = np.clip(1.0 - to_end / FINAL_FALL_S, 0.0, 1.0) * (times_s >= phrase_start)
+    f0 = f0 * (1.0 - blend) + FINAL_LOW_HZ * blend
+
+    if times_s.size > 2:
+        step = float(np.median(np.diff(times_s)))
+        width = int(round(SMOOTHING_S / step)) if step > 0 else 1
+        if width > 1:
+            kernel = np.ones(width) / width
+            padded = np.pad(f0, (width // 2, width - 1 - width // 2), mode="edge")
+            f0 = np.convolve(padded, kernel, mode="valid")
+    return np.maximum(f0, 50.0)

@@ -1,0 +1,403 @@
+"""The built-in formant voice, measured on its output signal, and WAV/FLAC reading and writing.
+
+Formants are measured by LPC (autocorrelation method, Levinson-Durbin, roots of the predictor) on
+the signal resampled to 11025 Hz; F0 by autocorrelation of the signal. Timelines are built by hand
+here so the tests do not depend on the front end or the timing rules.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import find_peaks, lfilter, resample_poly
+
+from synth import phoneset
+from synth.audio import formant_voice, read_audio, write_audio
+from synth.errors import IntraoralError
+from synth.formant import (antiresonator_coefficients, control_tracks, load_formant_rules,
+                           parse_formant_rules, resonator_coefficients, time_varying_section)
+from synth.prosody import f0_contour
+from synth.types import TimedPhone, TimedSyllable, TimedWord, Timeline
+
+SR = 22050
+
+
+# --------------------------------------------------------------------------------------------------
+# Helpers: hand-made timelines and signal measurements
+
+
+def hand_timeline(words, pause_s: float = 0.15) -> Timeline:
+    """``words``: ``(text, accent, [(stress, [(phone, ms), ...]), ...])``; a pause before and after."""
+    phones, timed_words, syllables = [TimedPhone("_", 0.0, pause_s)], [], []
+    t = pause_s
+    for text, accent, spec in words:
+        word_start = t
+        for stress, syllable_phones in spec:
+            syllable_start = t
+            for phone, ms in syllable_phones:
+                phones.append(TimedPhone(phone, t, t + ms / 1000.0, len(timed_words), len(syllables)))
+                t += ms / 1000.0
+            syllables.append(TimedSyllable(syllable_start, t, len(timed_words), stress))
+        timed_words.append(TimedWord(text, word_start, t, accent))
+    phones.append(TimedPhone("_", t, t + pause_s))
+    return Timeline(phones, timed_words, syllables)
+
+
+def sustained(phone: str, ms: float = 600) -> Timeline:
+    return hand_timeline([("x", 1, [(1, [(phone, ms)])])])
+
+
+def lpc(frame: np.ndarray, order: int) -> np.ndarray:
+    """Predictor polynomial ``[1, a1, ..., a_order]`` by the autocorrelation method (Levinson-Durbin)."""
+    r = np.correlate(frame, frame, "full")[len(frame) - 1:len(frame) + order]
+    a = np.zeros(order + 1)
+    a[0] = 1.0
+    error = r[0]
+    for i in range(1, order + 1):
+        k = -(r[i] + a[1:i] @ r[i - 1:0:-1]) / error
+        a[1:i + 1] = a[1:i + 1] + k * np.concatenate([a[i - 1:0:-1], [1.0]])
+        error *= 1.0 - k * k
+    return a
+
+
+def formants_by_lpc(samples: np.ndarray, sample_rate: int, start_s: float, end_s: float) -> list[float]:
+    """Formant frequencies (Hz, ascending, bandwidth < 500 Hz) of a stretch, median over 30 ms frames."""
+    x = resample_poly(samples[int(start_s * sample_rate):int(end_s * sample_rate)].astype(float), 1, 2)
+    rate = sample_rate / 2
+    x = lfilter([1.0, -0.97], [1.0], x)
+    size, step = int(0.03 * rate), int(0.01 * rate)
+    tracks = []
+    for lo in range(0, len(x) - size, step):
+        frame = x[lo:lo + size] * np.hamming(size)
+        roots = np.roots(lpc(frame, 12))
+        roots = roots[np.imag(roots) > 0]
+        freqs = np.angle(roots) * rate / (2 * np.pi)
+        bws = -np.log(np.abs(roots)) * rate / np.pi
+        found = sorted(f for f, b in zip(freqs, bws) if f > 150 and b < 500)
+        tracks.append(found[:4] + [np.nan] * (4 - len(found[:4])))
+    return list(np.nanmedian(np.array(tracks), axis=0))
+
+
+def f0_track(samples: np.ndarray, sample_rate: int, step_s: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """F0 (Hz; NaN where unvoiced) of the signal every ``step_s``, by normalised autocorrelation."""
+    x = samples.astype(float)
+    size, step = int(0.04 * sample_rate), int(step_s * sample_rate)
+    lo_lag, hi_lag = int(sample_rate / 300), int(sample_rate / 60)
+    level = np.sqrt(np.mean(x ** 2))
+    times, f0 = [], []
+    for lo in range(0, len(x) - size - hi_lag, step):
+        seg = x[lo:lo + size + hi_lag]
+        head = seg[:size] - seg[:size].mean()
+        times.append((lo + size / 2) / sample_rate)
+        if np.sqrt(np.mean(head ** 2)) < 0.3 * level:
+            f0.append(np.nan)
+            continue
+        corr = np.array([head @ (seg[lag:lag + size] - seg[lag:lag + size].mean()) for lag in range(lo_lag, hi_lag)])
+        norm = np.sqrt((head @ head) * np.array([np.sum((seg[lag:lag + size] - seg[lag:lag + size].mean()) ** 2)
+                                                 for lag in range(lo_lag, hi_lag)]))
+        best = int(np.argmax(corr / norm))
+        if corr[best] / norm[best] < 0.6:
+            f0.append(np.nan)
+            continue
+        # parabolic refinement of the lag
+        if 0 < best < len(corr) - 1:
+            c0, c1, c2 = corr[best - 1:best + 2] / norm[best - 1:best + 2]
+            shift = 0.5 * (c0 - c2) / (c0 - 2 * c1 + c2) if (c0 - 2 * c1 + c2) != 0 else 0.0
+        else:
+            shift = 0.0
+        f0.append(sample_rate / (lo_lag + best + shift))
+    return np.array(times), np.array(f0)
+
+
+def band_energy_fraction(samples: np.ndarray, sample_rate: int, start_s: float, end_s: float,
+                         above_hz: float) -> float:
+    x = samples[int(start_s * sample_rate):int(end_s * sample_rate)].astype(float)
+    spectrum = np.abs(np.fft.rfft(x * np.hanning(len(x)))) ** 2
+    freqs = np.fft.rfftfreq(len(x), 1 / sample_rate)
+    return float(spectrum[freqs > above_hz].sum() / spectrum.sum())
+
+
+# --------------------------------------------------------------------------------------------------
+# Vowels by LPC
+
+
+@pytest.fixture(scope="module")
+def vowel_formants():
+    measured = {}
+    for vowel in ("iː", "uː", "ɑː", "a", "eː", "yː", "oː"):
+        x = formant_voice(sustained(vowel))
+        measured[vowel] = formants_by_lpc(x, SR, 0.3, 0.6)
+    return measured
+
+
+def test_front_vowel_iː_has_high_f2(vowel_formants):
+    assert vowel_formants["iː"][1] > 1800
+
+
+def test_back_rounded_uː_has_low_f2(vowel_formants):
+    assert vowel_formants["uː"][1] < 1000
+
+
+def test_open_ɑː_has_f1_at_least_200_hz_above_iː(vowel_formants):
+    assert vowel_formants["ɑː"][0] - vowel_formants["iː"][0] >= 200
+
+
+@pytest.mark.parametrize("vowel", ["iː", "uː", "ɑː", "a", "eː", "yː", "oː"])
+def test_measured_f1_f2_are_near_the_rule_file_targets(vowel_formants, vowel):
+    target = load_formant_rules().phones[vowel].formants_hz
+    f1, f2 = vowel_formants[vowel][:2]
+    assert abs(f1 - target[0]) < 0.2 * target[0] + 40
+    assert abs(f2 - target[1]) < 0.15 * target[1] + 60
+
+
+# --------------------------------------------------------------------------------------------------
+# Consonants
+
+
+@pytest.mark.parametrize("fricative", ["s", "ɕ", "ʂ"])
+def test_sibilants_have_most_energy_above_3_khz(fricative):
+    tl = hand_timeline([("x", 1, [(1, [("a", 200), (fricative, 250), ("a", 200)])])])
+    x = formant_voice(tl)
+    mid = tl.phones[2].start + 0.05, tl.phones[2].end - 0.05
+    assert band_energy_fraction(x, SR, *mid, 3000) > 0.6
+
+
+def test_s_is_higher_pitched_noise_than_ɕ_and_ɧ():
+    centroids = {}
+    for fricative in ("s", "ɕ", "ɧ"):
+        tl = hand_timeline([("x", 1, [(1, [("a", 200), (fricative, 250), ("a", 200)])])])
+        x = formant_voice(tl)
+        seg = x[int((tl.phones[2].start + 0.05) * SR):int((tl.phones[2].end - 0.05) * SR)].astype(float)
+        spectrum = np.abs(np.fft.rfft(seg * np.hanning(len(seg)))) ** 2
+        freqs = np.fft.rfftfreq(len(seg), 1 / SR)
+        centroids[fricative] = float((freqs * spectrum).sum() / spectrum.sum())
+    assert centroids["s"] > centroids["ɕ"] > centroids["ɧ"]
+
+
+def test_fricative_is_weaker_than_vowel_and_voiceless_closure_is_near_silent():
+    tl = hand_timeline([("x", 1, [(1, [("a", 200), ("s", 200), ("a", 200), ("t", 150), ("a", 200)])])])
+    x = formant_voice(tl).astype(float)
+
+    def rms(i, trim=0.03):
+        p = tl.phones[i]
+        seg = x[int((p.start + trim) * SR):int((p.end - trim) * SR)]
+        return np.sqrt(np.mean(seg ** 2))
+
+    closure = x[int((tl.phones[4].start + 0.02) * SR):int((tl.phones[4].end - 0.07) * SR)]
+    assert rms(2) < rms(1) and rms(2) > 0.02 * rms(1)
+    assert np.sqrt(np.mean(closure ** 2)) < 0.02 * rms(1)
+
+
+def _periodicity(x: np.ndarray) -> float:
+    """Largest normalised autocorrelation at lags of 60..300 Hz (1 = perfectly periodic)."""
+    x = x - x.mean()
+    lags = range(int(SR / 300), int(SR / 60))
+    size = len(x) - max(lags)
+    return max(float(x[:size] @ x[lag:lag + size]) / np.sqrt((x[:size] @ x[:size]) * (x[lag:lag + size] @ x[lag:lag + size]))
+               for lag in lags)
+
+
+def test_voiceless_stop_release_has_burst_and_aspiration_before_voicing():
+    tl = hand_timeline([("x", 1, [(1, [("a", 200), ("t", 150), ("a", 250)])])])
+    x = formant_voice(tl).astype(float)
+    stop, vowel = tl.phones[2], tl.phones[3]
+    release = x[int((stop.end - 0.045) * SR):int((stop.end - 0.002) * SR)]
+    closure = x[int((stop.start + 0.02) * SR):int((stop.start + 0.08) * SR)]
+    voiced = x[int((vowel.start + 0.05) * SR):int((vowel.start + 0.1) * SR)]
+    assert np.sqrt(np.mean(release ** 2)) > 5 * np.sqrt(np.mean(closure ** 2)) + 1e-6
+    # the release is aspiration noise, the vowel after it is voiced
+    assert _periodicity(release) < 0.5 < 0.75 < _periodicity(voiced)
+
+
+@pytest.mark.parametrize("nasal", ["m", "n", "ŋ"])
+def test_nasal_murmur_is_low_frequency_and_weaker_than_the_vowel(nasal):
+    tl = hand_timeline([("x", 1, [(1, [("a", 200), (nasal, 150), ("a", 200)])])])
+    x = formant_voice(tl).astype(float)
+    murmur, vowel = tl.phones[2], tl.phones[1]
+    murmur_high = band_energy_fraction(x, SR, murmur.start + 0.04, murmur.end - 0.04, 1000)
+    vowel_high = band_energy_fraction(x, SR, vowel.start + 0.04, vowel.end - 0.04, 1000)
+    assert murmur_high < 0.02 and vowel_high > 5 * murmur_high
+
+    def rms(p):
+        seg = x[int((p.start + 0.04) * SR):int((p.end - 0.04) * SR)]
+        return np.sqrt(np.mean(seg ** 2))
+
+    assert -20 < 20 * np.log10(rms(murmur) / rms(vowel)) < -3
+
+
+# --------------------------------------------------------------------------------------------------
+# Word accents, measured on the signal
+
+
+def _accent_word(accent: int) -> Timeline:
+    # a two-syllable all-voiced word, 'mɑːlan', spoken with accent 1 or accent 2
+    return hand_timeline([("målan", accent, [(1, [("m", 90), ("ɑː", 230)]), (0, [("l", 80), ("a", 110), ("n", 140)])])])
+
+
+def _peaks(tl: Timeline) -> np.ndarray:
+    x = formant_voice(tl)
+    times, f0 = f0_track(x, SR)
+    word = tl.words[0]
+    inside = (times > word.start) & (times < word.end) & np.isfinite(f0)
+    track = f0[inside]
+    assert inside.sum() > 0.7 * (word.end - word.start) / 0.01, "the all-voiced word should be voiced throughout"
+    peaks, _ = find_peaks(track, prominence=4.0)
+    return times[inside][peaks]
+
+
+def test_accent_1_word_has_one_f0_peak_measured_on_the_signal():
+    assert len(_peaks(_accent_word(1))) == 1
+
+
+def test_accent_2_word_has_two_f0_peaks_measured_on_the_signal():
+    peaks = _peaks(_accent_word(2))
+    assert len(peaks) == 2
+    tl = _accent_word(2)
+    # the first on the stressed syllable, the second in the following one
+    assert tl.syllables[0].start < peaks[0] < tl.syllables[0].end
+    assert tl.syllables[1].start < peaks[1] < tl.syllables[1].end + 0.02
+
+
+def test_accent_1_peak_comes_earlier_in_the_stressed_syllable_than_accent_2():
+    assert _peaks(_accent_word(1))[0] < _peaks(_accent_word(2))[0]
+
+
+def test_phrase_declination_lowers_f0_over_the_phrase():
+    word = ("mɑːlan", 1, [(1, [("m", 90), ("ɑː", 230)]), (0, [("l", 80), ("a", 110), ("n", 140)])])
+    tl = hand_timeline([word] * 4)
+    times = np.array([w.start + 0.12 for w in tl.words])
+    contour = f0_contour(tl, times)
+    assert np.all(np.diff(contour) < 0)
+    assert f0_contour(tl, np.array([tl.words[-1].end - 0.01]))[0] < 90
+
+
+# --------------------------------------------------------------------------------------------------
+# Length, determinism, filters, rule file
+
+
+def test_output_length_equals_timeline_duration_exactly():
+    tl = hand_timeline([("x", 1, [(1, [("s", 123.4), ("a", 201.7)])])], pause_s=0.1234)
+    for rate in (16000, 22050, 44100):
+        x = formant_voice(tl, sample_rate=rate)
+        assert x.dtype == np.float32 and x.ndim == 1
+        assert len(x) == round(tl.duration_s * rate)
+        assert np.all(np.isfinite(x)) and np.max(np.abs(x)) <= 1.0
+
+
+def test_two_runs_are_byte_identical():
+    tl = _accent_word(2)
+    assert formant_voice(tl).tobytes() == formant_voice(tl).tobytes()
+
+
+def test_every_phone_of_the_set_synthesises_and_long_consonants_work():
+    phones = [(p, 120) for p in phoneset.phone_table()] + [("kː", 150), ("sː", 150)]
+    tl = hand_timeline([("all", 2, [(1, phones[:30]), (2, phones[30:])])])
+    x = formant_voice(tl)
+    assert len(x) == round(tl.duration_s * SR) and np.all(np.isfinite(x)) and np.max(np.abs(x)) > 0.1
+
+
+def test_unknown_phone_and_bad_rate_are_rejected():
+    with pytest.raises(IntraoralError, match="unknown phone 'x'"):
+        formant_voice(sustained("x"))
+    with pytest.raises(IntraoralError, match="sample rate"):
+        formant_voice(sustained("a"), sample_rate=100)
+
+
+def test_empty_timeline_gives_no_samples():
+    assert formant_voice(Timeline(phones=[])).shape == (0,)
+
+
+def _frame_by_frame_reference(x, b, a, hop):
+    """Per-frame lfilter with the state rebuilt from the last inputs and outputs (a slow reference)."""
+    out = np.empty(len(x))
+    x1 = x2 = y1 = y2 = 0.0
+    for k in range(-(-len(x) // hop)):
+        lo, hi = k * hop, min((k + 1) * hop, len(x))
+        zi = [b[k, 1] * x1 + b[k, 2] * x2 - a[k, 1] * y1 - a[k, 2] * y2, b[k, 2] * x1 - a[k, 2] * y1]
+        out[lo:hi], _ = lfilter(b[k], a[k], x[lo:hi], zi=zi)
+        x1, x2, y1, y2 = x[hi - 1], x[hi - 2], out[hi - 1], out[hi - 2]
+    return out
+
+
+@pytest.mark.parametrize("kind", ["resonator", "antiresonator"])
+def test_vectorised_time_varying_filter_equals_frame_by_frame_recursion(kind):
+    rng = np.random.default_rng(3)
+    hop = 110
+    x = rng.standard_normal(hop * 300 + 17)
+    n_frames = -(-len(x) // hop)
+    freq = np.linspace(300, 3000, n_frames)
+    bw = np.linspace(60, 300, n_frames)
+    make = resonator_coefficients if kind == "resonator" else antiresonator_coefficients
+    b, a = make(freq, bw, SR)
+    fast = time_varying_section(x, b, a, hop, chunk_frames=64)
+    slow = _frame_by_frame_reference(x, b, a, hop)
+    assert np.max(np.abs(fast - slow)) < 1e-9 * np.max(np.abs(slow))
+
+
+def test_formant_tracks_move_smoothly_between_phones():
+    tl = hand_timeline([("x", 1, [(1, [("iː", 200), ("uː", 200)])])])
+    tracks = control_tracks(tl, SR)
+    f2 = tracks.formants_hz[:, 1]
+    assert np.max(np.abs(np.diff(f2))) < 120  # Hz per 5 ms frame: a glide, not a jump
+    t = tracks.frame_times_s
+    assert f2[np.argmin(np.abs(t - 0.25))] > 2000 and f2[np.argmin(np.abs(t - 0.45))] < 800
+
+
+def test_shipped_rule_file_covers_every_phone():
+    rules = load_formant_rules()
+    assert set(rules.phones) == set(phoneset.phone_table())
+
+
+@pytest.mark.parametrize("line, message", [
+    ("iː 255 2190 3150 3700 55 90 150", r":2:\d+: expected 4 formants and 4 bandwidths"),
+    ("iː 255 abc 3150 3700 55 90 150 250", r":2:8: expected a number"),
+    ("xx 255 2190 3150 3700 55 90 150 250", r":2:1: unknown phone 'xx'"),
+    ("iː 255 2190 3150 3700 55 90 150 250 AV=60 colour=3", r":2:43: expected key=value"),
+    ("set F5=4500 Q=3", r":2:13: expected NAME=VALUE"),
+], ids=["too-few-columns", "not-a-number", "unknown-phone", "unknown-key", "unknown-setting"])
+def test_rule_file_syntax_errors_name_file_line_and_column(line, message):
+    text = "# a broken file\n" + line + "\n"
+    with pytest.raises(IntraoralError, match="broken.rules" + message):
+        parse_formant_rules(text, "broken.rules")
+
+
+def test_rule_file_missing_a_phone_is_rejected():
+    from rules import read_rule_text
+
+    text = "\n".join(l for l in read_rule_text("formants.rules").splitlines() if not l.startswith("ɧ "))
+    with pytest.raises(IntraoralError, match="no line for phone.*ɧ"):
+        parse_formant_rules(text, "formants.rules")
+
+
+# --------------------------------------------------------------------------------------------------
+# WAV / FLAC
+
+
+@pytest.mark.parametrize("suffix", [".wav", ".flac"])
+def test_write_then_read_round_trip(tmp_path, suffix):
+    x = formant_voice(_accent_word(1))
+    path = tmp_path / f"out{suffix}"
+    write_audio(path, x, SR)
+    y, rate = read_audio(path)
+    assert rate == SR and len(y) == len(x)
+    assert np.max(np.abs(y - x)) < 2.0 / 32768
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]
+
+
+def test_unreadable_audio_names_the_file(tmp_path):
+    bad = tmp_path / "noise.wav"
+    bad.write_bytes(b"this is not a wav file at all")
+    with pytest.raises(IntraoralError, match="noise.wav: cannot read audio"):
+        read_audio(bad)
+    with pytest.raises(IntraoralError, match="missing.wav: audio file not found"):
+        read_audio(tmp_path / "missing.wav")
+
+
+def test_write_audio_rejects_bad_suffix_and_leaves_no_file(tmp_path):
+    with pytest.raises(IntraoralError, match="must end in .wav or .flac"):
+        write_audio(tmp_path / "out.mp3", np.zeros(10), SR)
+    with pytest.raises(IntraoralError, match="NaN"):
+        write_audio(tmp_path / "out.wav", np.array([0.0, np.nan]), SR)
+    with pytest.raises(IntraoralError, match="does not exist"):
+        write_audio(tmp_path / "no" / "out.wav", np.zeros(10), SR)
+    assert list(tmp_path.iterdir()) == []
