@@ -118,7 +118,83 @@ def register_model(sub, parent) -> None:
 
 
 def register_fit(sub, parent) -> None:
-    return None
+    fit = sub.add_parser("fit", parents=[parent], help="fit the model: EPG tuning of targets, LCA weight extraction")
+    fit_sub = fit.add_subparsers(dest="fit_command", metavar="WHAT")
+
+    p = fit_sub.add_parser("lca", parents=[parent],
+                           help="extract weights from a corpus of shapes and activations (ordered LCA, Eq. 2)")
+    p.add_argument("corpus", metavar="CORPUS.npz",
+                   help="arrays shapes (n,420,3) mm, activations (n,6); optional reference, directions")
+    p.add_argument("-o", "--output", metavar="FILE.npz", required=True, help="weights file to write")
+    p.add_argument("--model", metavar="FILE", help="model file for reference shape and directions "
+                   "(default: the shipped speaker)")
+    p.set_defaults(run=run_fit_lca)
+
+    p = fit_sub.add_parser("epg", parents=[parent],
+                           help="tune consonant targets against a natural EPG pattern (paper section 6)")
+    p.add_argument("--phones", default="t,d,n,s,l,k", help="comma-separated consonants (default t,d,n,s,l,k)")
+    p.add_argument("--reference", metavar="FILE", default=None,
+                   help="natural EPG patterns (default ../shared/reference/epg_mocha_msak0.tsv beside the repo)")
+    p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
+    p.add_argument("--vowel", default="a", help="context vowel of the /VCV/ unit (default a)")
+    p.add_argument("--no-classes", action="store_true",
+                   help="minimise the electrode error alone, without keeping each phone's contact class")
+    p.add_argument("--write", action="store_true", help="write the tuned targets into the target rule file")
+    p.add_argument("-o", "--output", metavar="FILE.json", help="also write the report as JSON")
+    p.set_defaults(run=run_fit_epg)
+
+    fit.set_defaults(run=lambda args: _fit_usage(fit))
+
+    p = sub.add_parser("ema", parents=[parent], help="EMA coil tracks (CSV) -> parameter trajectories (section 7)")
+    p.add_argument("ema_file", metavar="FILE.csv", help="EMA CSV: '# rate_hz=R' line, then header with "
+                   "J_x,J_y,T1_x,T1_y,T2_x,T2_y,T3_x,T3_y (cm, relative to rest)")
+    p.add_argument("-o", "--output", metavar="FILE", required=True,
+                   help="trajectory file to write (.csv, .json or .npz)")
+    p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
+    p.add_argument("--mapping", choices=("lsq", "paper"), default="lsq",
+                   help="lsq: joint least squares over all tongue coils (default); paper: one coil per parameter")
+    p.add_argument("--tw0", type=float, default=None, help="TW = TW0 + k*TD: TW0 (default from ema module)")
+    p.add_argument("--tw-k", type=float, default=None, help="TW = TW0 + k*TD: k < 0 (default from ema module)")
+    p.set_defaults(run=run_ema)
+
+
+def _fit_usage(parser) -> int:
+    parser.print_help(sys.stderr)
+    return 2
+
+
+def _load_model_option(args):
+    from synth.model import load_model
+
+    return load_model(args.model) if getattr(args, "model", None) else load_model()
+
+
+def run_fit_lca(args) -> int:
+    from synth.lca import lca_from_corpus, write_weights
+    from synth.types import PARAMETERS
+
+    model = _load_model_option(args) if args.model else None
+    result = lca_from_corpus(args.corpus, model=model)
+    write_weights(args.output, result)
+    lines = ["parameter  explained  mean_weight  max_weight"]
+    for g, name in enumerate(PARAMETERS):
+        w = result.weights[g]
+        lines.append(f"{name:<9}  {100 * result.explained[g]:8.2f}%  {w.mean():11.4f}  {w.max():10.4f}")
+    lines.append(f"residual RMS {result.residual_rms_mm:.6f} mm; weights written to {args.output}")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
+def run_fit_epg(args) -> int:
+    from synth.tuning import run_tuning_command
+
+    return run_tuning_command(args)
+
+
+def run_ema(args) -> int:
+    from synth.ema import run_ema_command
+
+    return run_ema_command(args)
 
 
 # --------------------------------------------------------------------------------------------------
