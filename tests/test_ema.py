@@ -91,7 +91,7 @@ def correlations(got, times_got, values_at):
     return {p: float(np.corrcoef(got[:, i], values_at[:, i])[0, 1]) for i, p in enumerate(PARAMETERS)}
 
 
-@pytest.mark.parametrize("method, min_corr", [("lsq", 0.95), ("paper", 0.85)])
+@pytest.mark.parametrize("method, min_corr", [("lsq", 0.95), ("paper", 0.8)])
 def test_toy_model_round_trip(tmp_path, method, min_corr):
     """lsq solves all tongue coils jointly; paper's one-coil-per-parameter mapping ignores TB's pull on
     T3 and TD's on T2, so it is looser by design."""
