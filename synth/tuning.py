@@ -1,0 +1,368 @@
+"""EPG-based tuning of articulation targets (paper section 6).
+
+For each articulation, every parameter is searched within +-0.4 of its start value (the /VCV/
+midpoint activations from the trajectory rules) in successively smaller steps: a full combinatorial
+grid of five values per parameter (step 0.2), then grids of three values per parameter around the
+best so far with steps 0.1, 0.05 and 0.025. Each step's candidates are evaluated as one batch of
+frames (deformation, collision handling, virtual EPG). The objective is the number of missing plus
+false electrode contacts against the natural pattern (reference probability >= 0.5 = contact);
+among equally good candidates the one closest to the start (Euclidean) wins.
+
+Contact classes. The natural patterns are means over whole phone intervals, so a single frame
+matching them best can lose the articulation's defining contact (an /n/ without a complete front
+closure). Unless switched off, a candidate whose pattern breaks the phone's class (see
+:data:`PHONE_CLASSES`) is ranked below every candidate that keeps it, and the electrode error
+decides among the rest.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from synth.errors import IntraoralError, located
+from synth.types import PARAMETERS
+
+N_ELECTRODES = 62
+CONTACT_THRESHOLD = 0.5
+SEARCH_SPAN = 0.4
+SEARCH_LEVELS: tuple[tuple[int, float], ...] = ((5, 0.2), (3, 0.1), (3, 0.05), (3, 0.025))
+"""(values per parameter, step) for each successive search step."""
+DEFAULT_REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "epg_mocha_msak0.tsv"
+
+Evaluator = Callable[[np.ndarray], np.ndarray]
+"""activations [shape=(m, 6)] -> contacts [shape=(m, 62)] bool."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Electrode layout and pattern geometry
+
+
+@dataclass(frozen=True)
+class ElectrodeLayout:
+    """Row (1 front .. 8 back) and column (1 speaker's left .. 8 right) of each of the 62 electrodes."""
+
+    rows: np.ndarray
+    columns: np.ndarray
+
+    @classmethod
+    def reading(cls) -> "ElectrodeLayout":
+        """The Reading palate order: row 1 columns 2-7, then rows 2-8 columns 1-8."""
+        rows = [1] * 6 + [r for r in range(2, 9) for _ in range(8)]
+        columns = list(range(2, 8)) + [c for _ in range(2, 9) for c in range(1, 9)]
+        return cls(np.array(rows), np.array(columns))
+
+    @classmethod
+    def of_model(cls, model) -> "ElectrodeLayout":
+        rows = getattr(model, "electrode_rows", None)
+        columns = getattr(model, "electrode_columns", None)
+        if rows is None or columns is None:
+            return cls.reading()
+        return cls(np.asarray(rows, dtype=int), np.asarray(columns, dtype=int))
+
+    def grid(self, contacts: np.ndarray) -> np.ndarray:
+        """contacts [shape=(n, 62)] -> [shape=(n, 8, 8)] bool (rows 1-8, columns 1-8; absent = False)."""
+        contacts = np.atleast_2d(np.asarray(contacts, dtype=bool))
+        grid = np.zeros((contacts.shape[0], 8, 8), dtype=bool)
+        grid[:, self.rows - 1, self.columns - 1] = contacts
+        return grid
+
+    @property
+    def present(self) -> np.ndarray:
+        """[shape=(8, 8)] True where an electrode exists."""
+        mask = np.zeros((8, 8), dtype=bool)
+        mask[self.rows - 1, self.columns - 1] = True
+        return mask
+
+
+def cog_lat(contacts: np.ndarray, layout: ElectrodeLayout) -> tuple[np.ndarray, np.ndarray]:
+    """COG (Eq. 9, 8 = front row) and LAT (Eq. 10, negative = left) per frame; NaN without contact."""
+    contacts = np.atleast_2d(np.asarray(contacts, dtype=bool)).astype(float)
+    total = contacts.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cog = contacts @ (9 - layout.rows) / total
+        side = np.where(layout.columns >= 5, 1.0, -1.0)
+        lat = contacts @ side / total
+    return cog, lat
+
+
+# --------------------------------------------------------------------------------------------------
+# Contact classes (the done-when criteria, one function per class; all batched over frames)
+
+LEFT = (0, 1)      # columns 1-2 (0-based)
+RIGHT = (6, 7)     # columns 7-8
+
+
+def _side(grid: np.ndarray, columns) -> np.ndarray:
+    return grid[:, :, list(columns)].any(axis=2)                       # (n, 8) per row
+
+
+def front_closure_with_lateral_seal(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """/t d n/: some row among 1-3 closed across all its electrodes, and both sides (columns 1-2 and
+    7-8) touched in every row from that row back to row 4."""
+    full = (grid | ~present[None]).all(axis=2)                          # (n, 8) row fully in contact
+    both = _side(grid, LEFT) & _side(grid, RIGHT)
+    ok = np.zeros(grid.shape[0], dtype=bool)
+    for row in range(3):                                                # rows 1..3
+        sealed = both[:, row + 1:4].all(axis=1) if row + 1 < 4 else np.ones(grid.shape[0], bool)
+        ok |= full[:, row] & sealed
+    return ok
+
+
+def velar_closure(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """/k/: every column closed in row 7 or row 8 (a seal across the back of the palate)."""
+    return (grid[:, 6, :] | grid[:, 7, :]).all(axis=1)
+
+
+def lateral_seal_central_groove(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """/s/: both sides touched in rows 2-4, and in each of rows 1-3 a central electrode (column 4 or 5) open."""
+    both = _side(grid, LEFT) & _side(grid, RIGHT)
+    groove = ~(grid[:, 0:3, 3] & grid[:, 0:3, 4])                      # (n, 3)
+    return both[:, 1:4].all(axis=1) & groove.all(axis=1)
+
+
+def front_contact_open_side(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """/l/: contact in row 1 or the middle of row 2 (columns 3-6), and one side (columns 1-2 or 7-8)
+    open in some row from 2 to 6 (a lateral channel)."""
+    front = grid[:, 0, :].any(axis=1) | grid[:, 1, 2:6].any(axis=1)
+    left_gap = (~_side(grid, LEFT)[:, 1:6]).any(axis=1)
+    right_gap = (~_side(grid, RIGHT)[:, 1:6]).any(axis=1)
+    return front & (left_gap | right_gap)
+
+
+def lateral_contact_no_central_closure(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """/iː/: both sides touched in at least two rows, and no row closed in the centre (columns 4-5)."""
+    both = _side(grid, LEFT) & _side(grid, RIGHT)
+    central = grid[:, :, 3] & grid[:, :, 4]
+    return (both.sum(axis=1) >= 2) & ~central.any(axis=1)
+
+
+PHONE_CLASSES: dict[str, tuple[str, Callable[[np.ndarray, np.ndarray], np.ndarray]]] = {
+    "t": ("front closure + lateral seal", front_closure_with_lateral_seal),
+    "d": ("front closure + lateral seal", front_closure_with_lateral_seal),
+    "n": ("front closure + lateral seal", front_closure_with_lateral_seal),
+    "k": ("velar closure rows 7-8", velar_closure),
+    "s": ("lateral seal + central groove rows 1-3", lateral_seal_central_groove),
+    "l": ("front contact + open side", front_contact_open_side),
+    "iː": ("lateral contact, no central closure", lateral_contact_no_central_closure),
+}
+"""Phone -> (description, test on [shape=(n, 8, 8)] grids returning [shape=(n,)] bool)."""
+
+
+def contact_class_ok(phone: str, contacts: np.ndarray, layout: ElectrodeLayout) -> np.ndarray:
+    """Whether each frame's contacts [shape=(n, 62)] show ``phone``'s contact class ([shape=(n,)] bool)."""
+    if phone not in PHONE_CLASSES:
+        return np.ones(np.atleast_2d(contacts).shape[0], dtype=bool)
+    return PHONE_CLASSES[phone][1](layout.grid(contacts), layout.present)
+
+
+def pattern_text(contacts: np.ndarray, layout: ElectrodeLayout) -> list[str]:
+    """8 strings of 8 characters: '1' contact, '0' none, '.' no electrode."""
+    grid = layout.grid(np.asarray(contacts)[None])[0]
+    present = layout.present
+    return ["".join("." if not present[r, c] else ("1" if grid[r, c] else "0") for c in range(8)) for r in range(8)]
+
+
+# --------------------------------------------------------------------------------------------------
+# Reference patterns
+
+
+def read_reference(path: str | os.PathLike, layout: ElectrodeLayout | None = None) -> dict[str, np.ndarray]:
+    """Natural EPG patterns: phone -> contact probability per electrode [shape=(62,)] in ``layout`` order.
+
+    File: tab-separated, ``#`` comments, header ``phone occurrences row c1 .. c8``, one line per phone
+    and row (1 front .. 8 back), ``.`` where the row has no electrode.
+    """
+    layout = layout or ElectrodeLayout.reading()
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise IntraoralError(f"{path}: no such reference EPG file (give --reference FILE)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise IntraoralError(f"{path}: cannot read reference EPG file ({exc})") from None
+    header_seen = False
+    grids: dict[str, np.ndarray] = {}
+    for number, raw in enumerate(lines, start=1):
+        if not raw.strip() or raw.lstrip().startswith("#"):
+            continue
+        cells = raw.rstrip("\n").split("\t")
+        if not header_seen:
+            if [c.strip() for c in cells[:3]] != ["phone", "occurrences", "row"] or len(cells) != 11:
+                raise IntraoralError(f"{located(path, number, 1)}: expected header "
+                                     "'phone occurrences row c1 .. c8' (tab-separated)")
+            header_seen = True
+            continue
+        if len(cells) != 11:
+            raise IntraoralError(f"{located(path, number)}: expected 11 tab-separated columns, found {len(cells)}")
+        phone = cells[0].strip()
+        try:
+            row = int(cells[2])
+        except ValueError:
+            raise IntraoralError(f"{located(path, number, 3)}: expected a row number 1-8") from None
+        if not 1 <= row <= 8:
+            raise IntraoralError(f"{located(path, number, 3)}: row {row} outside 1-8")
+        grid = grids.setdefault(phone, np.full((8, 8), np.nan))
+        for c, cell in enumerate(cells[3:]):
+            cell = cell.strip()
+            if cell == ".":
+                continue
+            try:
+                value = float(cell)
+            except ValueError:
+                raise IntraoralError(f"{located(path, number, 4 + c)}: expected a probability or '.'") from None
+            if not 0.0 <= value <= 1.0:
+                raise IntraoralError(f"{located(path, number, 4 + c)}: probability {cell} outside [0, 1]")
+            grid[row - 1, c] = value
+    patterns = {}
+    for phone, grid in grids.items():
+        values = grid[layout.rows - 1, layout.columns - 1]
+        if np.any(np.isnan(values)):
+            raise IntraoralError(f"{path}: phone {phone!r}: some electrodes have no probability")
+        patterns[phone] = values
+    if not patterns:
+        raise IntraoralError(f"{path}: no reference patterns")
+    return patterns
+
+
+# --------------------------------------------------------------------------------------------------
+# The search
+
+
+@dataclass
+class PatternScore:
+    missing: int
+    false: int
+    cog: float
+    lat: float
+    class_ok: bool
+    pattern: list[str]
+
+    @property
+    def error(self) -> int:
+        return self.missing + self.false
+
+    @property
+    def error_percent(self) -> float:
+        return 100.0 * self.error / N_ELECTRODES
+
+
+@dataclass
+class TuningResult:
+    """One articulation's tuning: start and tuned activations [shape=(6,)] with their scores."""
+
+    phone: str
+    start: np.ndarray
+    tuned: np.ndarray
+    before: PatternScore
+    after: PatternScore
+    evaluations: int
+    reference_pattern: list[str] = field(default_factory=list)
+
+
+def score_contacts(phone: str, contacts: np.ndarray, reference: np.ndarray, layout: ElectrodeLayout) -> PatternScore:
+    """Missing/false contacts of one pattern [shape=(62,)] against a boolean reference [shape=(62,)]."""
+    contacts = np.asarray(contacts, dtype=bool)
+    cog, lat = cog_lat(contacts[None], layout)
+    return PatternScore(missing=int(np.count_nonzero(reference & ~contacts)),
+                        false=int(np.count_nonzero(contacts & ~reference)),
+                        cog=float(cog[0]), lat=float(lat[0]),
+                        class_ok=bool(contact_class_ok(phone, contacts[None], layout)[0]),
+                        pattern=pattern_text(contacts, layout))
+
+
+def _grid_candidates(centre: np.ndarray, points: int, step: float, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    offsets = (np.arange(points) - (points - 1) / 2) * step
+    axes = [np.unique(np.clip(c + offsets, lo, hi)) for c, lo, hi in zip(centre, low, high)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.stack([m.ravel() for m in mesh], axis=1)
+
+
+def tune_articulation(phone: str, start: np.ndarray, reference: np.ndarray, evaluate: Evaluator,
+                      layout: ElectrodeLayout, *, ranges: tuple[np.ndarray, np.ndarray] | None = None,
+                      span: float = SEARCH_SPAN, levels=SEARCH_LEVELS, keep_class: bool = True) -> TuningResult:
+    """Search activations within ``start`` +- ``span`` minimising missing + false contacts.
+
+    start [shape=(6,)]; reference [shape=(62,)] bool (natural contact); ``evaluate`` maps a batch of
+    activations to contacts; ``ranges`` (min, max) per parameter bound the search as well.
+    Ranking per candidate: class kept (when ``keep_class``), then error, then distance to start.
+    """
+    start = np.asarray(start, dtype=np.float64)
+    reference = np.asarray(reference, dtype=bool)
+    lows, highs = ranges if ranges is not None else (-np.ones(6), np.ones(6))
+    low = np.maximum(start - span, lows)
+    high = np.minimum(start + span, highs)
+    start_in = np.clip(start, low, high)
+    best = start_in
+    best_key = None
+    evaluations = 0
+    for points, step in levels:
+        candidates = _grid_candidates(best, points, step, low, high)
+        candidates = np.unique(np.round(np.vstack([candidates, best[None]]), 9), axis=0)
+        contacts = np.asarray(evaluate(candidates), dtype=bool)
+        evaluations += len(candidates)
+        error = np.count_nonzero(contacts != reference[None], axis=1)
+        penalty = (~contact_class_ok(phone, contacts, layout)).astype(int) if keep_class else 0
+        distance = np.linalg.norm(candidates - start[None], axis=1)
+        order = np.lexsort((distance, error, penalty * np.ones_like(error)))
+        choice = order[0]
+        key = (int(np.atleast_1d(penalty)[choice] if keep_class else 0), int(error[choice]), float(distance[choice]))
+        if best_key is None or key < best_key:
+            best, best_key = candidates[choice], key
+    start_contacts = np.asarray(evaluate(start[None]), dtype=bool)[0]
+    tuned_contacts = np.asarray(evaluate(best[None]), dtype=bool)[0]
+    return TuningResult(phone=phone, start=start, tuned=best,
+                        before=score_contacts(phone, start_contacts, reference, layout),
+                        after=score_contacts(phone, tuned_contacts, reference, layout),
+                        evaluations=evaluations + 2, reference_pattern=pattern_text(reference, layout))
+
+
+# --------------------------------------------------------------------------------------------------
+# Report
+
+
+def report_table(results: list[TuningResult]) -> str:
+    """The before/after table: missing, false, total error %, COG, LAT and contact class per phone."""
+    head = (f"{'phone':<6}{'':>2}{'miss':>6}{'false':>6}{'err%':>7}{'COG':>7}{'LAT':>7}  class"
+            f"   |{'miss':>6}{'false':>6}{'err%':>7}{'COG':>7}{'LAT':>7}  class")
+    lines = ["EPG tuning: before (start = /aCa/ midpoint)  |  after", head, "-" * len(head)]
+    totals = np.zeros(4, dtype=int)
+
+    def cells(s: PatternScore) -> str:
+        return (f"{s.missing:>6}{s.false:>6}{s.error_percent:>7.1f}{s.cog:>7.2f}{s.lat:>7.2f}  "
+                f"{'ok' if s.class_ok else 'NO':<5}")
+
+    for r in results:
+        lines.append(f"{r.phone:<6}{'':>2}{cells(r.before)} |{cells(r.after)}")
+        totals += [r.before.missing, r.before.false, r.after.missing, r.after.false]
+    n = max(len(results), 1) * N_ELECTRODES
+    lines.append("-" * len(head))
+    lines.append(f"{'total':<8}{totals[0]:>6}{totals[1]:>6}{100 * (totals[0] + totals[1]) / n:>7.1f}"
+                 f"{'':>21}|{totals[2]:>6}{totals[3]:>6}{100 * (totals[2] + totals[3]) / n:>7.1f}")
+    lines.append("")
+    lines.append("tuned activations (" + " ".join(PARAMETERS) + "):")
+    for r in results:
+        delta = r.tuned - r.start
+        lines.append(f"  {r.phone:<4} start " + " ".join(f"{v:+.3f}" for v in r.start)
+                     + "  tuned " + " ".join(f"{v:+.3f}" for v in r.tuned)
+                     + "  change " + " ".join(f"{v:+.3f}" for v in delta))
+    return "\n".join(lines) + "\n"
+
+
+def report_json(results: list[TuningResult]) -> dict:
+    def score(s: PatternScore) -> dict:
+        return {"missing": s.missing, "false": s.false, "error_percent": round(s.error_percent, 2),
+                "cog": None if np.isnan(s.cog) else round(s.cog, 4),
+                "lat": None if np.isnan(s.lat) else round(s.lat, 4),
+                "class_ok": s.class_ok, "pattern": s.pattern}
+
+    return {"parameters": list(PARAMETERS),
+            "phones": [{"phone": r.phone, "start": [round(float(v), 6) for v in r.start],
+                        "tuned": [round(float(v), 6) for v in r.tuned], "before": score(r.before),
+                        "after": score(r.after), "reference": r.reference_pattern,
+                        "evaluations": r.evaluations} for r in results]}
