@@ -366,3 +366,193 @@ def report_json(results: list[TuningResult]) -> dict:
                         "tuned": [round(float(v), 6) for v in r.tuned], "before": score(r.before),
                         "after": score(r.after), "reference": r.reference_pattern,
                         "evaluations": r.evaluations} for r in results]}
+
+
+# --------------------------------------------------------------------------------------------------
+# The project's pipeline around the search: start points from the trajectory rules, the model as
+# evaluator, and writing tuned values back into the target rules
+
+
+def vcv_timeline(consonant: str, vowel: str = "a"):
+    """The timeline of the word /VCV/ (stress on the first syllable) from the project's timing rules."""
+    from synth.timing import build_timeline
+    from synth.types import Syllable, Utterance, Word
+
+    word = Word(text=f"{vowel}{consonant}{vowel}", accent=1,
+                syllables=[Syllable([vowel], stress=1), Syllable([consonant, vowel], stress=0)])
+    return build_timeline(Utterance(text=word.text, words=[word], phrases=[(0, 1)]))
+
+
+def vcv_midpoints(consonants: list[str], vowel: str = "a") -> np.ndarray:
+    """Activations [shape=(n, 6)] at the midpoint of each consonant in /VCV/ from the trajectory rules."""
+    from synth.trajectory import build_trajectories
+
+    rows = []
+    for consonant in consonants:
+        timeline = vcv_timeline(consonant, vowel)
+        trajectories = build_trajectories(timeline)
+        phone = next(p for p in timeline.phones if p.phone == consonant)
+        middle = 0.5 * (phone.start + phone.end)
+        rows.append([np.interp(middle, trajectories.times_s, trajectories.values[:, g])
+                     for g in range(len(PARAMETERS))])
+    return np.array(rows, dtype=np.float64).reshape(len(consonants), len(PARAMETERS))
+
+
+def model_evaluator(model, *, chunk: int = 4096) -> Evaluator:
+    """activations -> virtual EPG contacts through deform, resolve_collisions and virtual_epg (batched)."""
+    from synth.collision import resolve_collisions
+    from synth.epg import virtual_epg
+    from synth.model import deform
+
+    def evaluate(activations: np.ndarray) -> np.ndarray:
+        activations = np.atleast_2d(np.asarray(activations, dtype=np.float64))
+        parts = []
+        for first in range(0, activations.shape[0], chunk):
+            shapes = resolve_collisions(model, deform(model, activations[first:first + chunk]))
+            parts.append(np.asarray(virtual_epg(model, shapes).contacts, dtype=bool))
+        return np.concatenate(parts, axis=0) if parts else np.zeros((0, N_ELECTRODES), dtype=bool)
+
+    return evaluate
+
+
+class _RulesFolder:
+    """A temporary ``$INTRAORAL_RULES`` folder holding a copy of the active target rules."""
+
+    def __init__(self, source: Path):
+        import tempfile
+
+        self._tmp = tempfile.TemporaryDirectory(prefix="intraoral-tuning-")
+        self.path = Path(self._tmp.name) / "targets.rules"
+        self.path.write_text(source.read_text(encoding="utf-8"), encoding="utf-8")
+
+    def __enter__(self):
+        from rules.loader import RULES_DIR_ENV
+
+        self._saved = os.environ.get(RULES_DIR_ENV)
+        self._key = RULES_DIR_ENV
+        os.environ[RULES_DIR_ENV] = str(self.path.parent)
+        return self
+
+    def __exit__(self, *exc):
+        if self._saved is None:
+            os.environ.pop(self._key, None)
+        else:
+            os.environ[self._key] = self._saved
+        self._tmp.cleanup()
+
+
+def targets_for_midpoints(desired: dict[str, np.ndarray], vowel: str = "a", *, iterations: int = 4,
+                          tolerance: float = 2e-3) -> tuple[dict, dict[str, np.ndarray]]:
+    """Target rule values whose /VCV/ midpoints reach ``desired`` activations [shape=(6,)] per phone.
+
+    A consonant's midpoint mixes its own target with the vowel track (coarticulation resistance) and
+    the half-cosine pieces, so it is an affine function of the target: found per parameter by secant
+    steps on a temporary copy of the rules. Onset and offset move together (their difference, e.g.
+    a fricative's lower tip at offset, is kept). Returns ``(changes, achieved)``: the
+    ``rewrite_targets`` changes and the midpoints they give.
+    """
+    from rules.loader import TARGET_LIMIT, rewrite_targets, rule_path, target_table
+
+    phones = list(desired)
+    active = rule_path("targets.rules")
+    table = target_table(active)
+    missing = [p for p in phones if p not in table or any(q not in table[p] for q in PARAMETERS)]
+    if missing:
+        raise IntraoralError(f"{active}: no plain block 'phone X' giving all six targets for "
+                             f"{', '.join(missing)} (split shared blocks such as 'phone t,d,n' first)")
+    shift = {p: np.zeros(len(PARAMETERS)) for p in phones}
+    want = np.array([desired[p] for p in phones])
+
+    def changes_for(shifts) -> dict:
+        out = {}
+        for p in phones:
+            out[p] = {}
+            for g, q in enumerate(PARAMETERS):
+                onset, offset = table[p][q]
+                move = float(shifts[p][g])
+                clip = lambda v: float(np.clip(round(v + move, 3), -TARGET_LIMIT, TARGET_LIMIT))  # noqa: E731
+                out[p][q] = (clip(onset), None if offset is None else clip(offset))
+        return out
+
+    with _RulesFolder(active) as folder:
+        def midpoints(shifts):
+            rewrite_targets(folder.path, changes_for(shifts))
+            return vcv_midpoints(phones, vowel)
+
+        previous_shift = {p: np.zeros(len(PARAMETERS)) for p in phones}
+        previous = midpoints(previous_shift)
+        probe = {p: np.where(want[i] >= previous[i], 0.1, -0.1) for i, p in enumerate(phones)}
+        current = midpoints(probe)
+        shift = probe
+        for _ in range(iterations):
+            if np.max(np.abs(current - want)) < tolerance:
+                break
+            new_shift = {}
+            for i, p in enumerate(phones):
+                ds = shift[p] - previous_shift[p]
+                dm = current[i] - previous[i]
+                slope = np.where(np.abs(dm) > 1e-6, dm / np.where(ds == 0, 1, ds), 0.0)
+                step = np.where(slope != 0, (want[i] - current[i]) / np.where(slope == 0, 1, slope), 0.0)
+                new_shift[p] = np.clip(shift[p] + step, -2 * TARGET_LIMIT, 2 * TARGET_LIMIT)
+            previous_shift, previous = shift, current
+            shift = new_shift
+            current = midpoints(shift)
+        final = changes_for(shift)
+    return final, {p: current[i] for i, p in enumerate(phones)}
+
+
+def run_tuning_command(args) -> int:
+    """``intraoral fit epg``: tune, print the before/after table, optionally write the rule file."""
+    from synth.ema import parameter_ranges
+    from synth.phoneset import is_phone
+
+    phones = [p.strip() for p in args.phones.split(",") if p.strip()]
+    if not phones:
+        raise IntraoralError("--phones: expected a comma-separated list of consonants, e.g. t,d,n,s,l,k")
+    for p in phones:
+        if not is_phone(p):
+            raise IntraoralError(f"--phones: unknown phone {p!r}")
+    if not is_phone(args.vowel):
+        raise IntraoralError(f"--vowel: unknown phone {args.vowel!r}")
+    reference_path = Path(args.reference) if args.reference else DEFAULT_REFERENCE
+    from synth.model import load_model
+
+    model = load_model(args.model) if args.model else load_model()
+    layout = ElectrodeLayout.of_model(model)
+    natural = read_reference(reference_path, layout)
+    absent = [p for p in phones if p not in natural]
+    if absent:
+        raise IntraoralError(f"{reference_path}: no reference pattern for {', '.join(absent)} "
+                             f"(has {', '.join(sorted(natural))})")
+    quiet = getattr(args, "quiet", False)
+    evaluate = model_evaluator(model)
+    ranges = parameter_ranges(model)
+    starts = vcv_midpoints(phones, args.vowel)
+    levels = ((3, 0.4), (3, 0.2), (3, 0.1), (3, 0.05)) if getattr(args, "quick", False) else SEARCH_LEVELS
+    results = []
+    for phone, start in zip(phones, starts):
+        if not quiet:
+            print(f"tuning /{phone}/ in /{args.vowel}{phone}{args.vowel}/ ...", file=sys.stderr)
+        results.append(tune_articulation(phone, start, natural[phone] >= CONTACT_THRESHOLD, evaluate, layout,
+                                         ranges=ranges, levels=levels, keep_class=not args.no_classes))
+    text = report_table(results)
+    if args.write:
+        from rules.loader import rewrite_targets, rule_path
+
+        changes, achieved = targets_for_midpoints({r.phone: r.tuned for r in results}, args.vowel)
+        rewrite_targets(None, changes)
+        written = rule_path("targets.rules")
+        reached = [score_contacts(r.phone, evaluate(achieved[r.phone][None])[0],
+                                  natural[r.phone] >= CONTACT_THRESHOLD, layout) for r in results]
+        text += f"\nwrote tuned targets of {', '.join(phones)} to {written}; /{args.vowel}C{args.vowel}/ " \
+                "midpoints from the rewritten rules:\n"
+        for r, s in zip(results, reached):
+            gap = float(np.max(np.abs(achieved[r.phone] - r.tuned)))
+            text += (f"  {r.phone:<4} missing {s.missing:>2} false {s.false:>2} error {s.error_percent:5.1f}% "
+                     f"class {'ok' if s.class_ok else 'NO'}  (max |midpoint - tuned| {gap:.3f})\n")
+    sys.stdout.write(text)
+    if args.output:
+        from synth.atomic import write_text_atomic
+
+        write_text_atomic(args.output, json.dumps(report_json(results), ensure_ascii=False, indent=1) + "\n")
+    return 0
