@@ -1,0 +1,122 @@
+"""Video frames from shapes: resample the 100 Hz shapes to the video frame rate and render each.
+
+Frame ``k`` shows the mouth at ``t = k / fps`` s. Tongue vertices and jaw translations are
+interpolated linearly between the two nearest shape frames, jaw rotations likewise and then made
+orthonormal again; EPG contacts take the nearest EPG frame. Resampling runs in NumPy over chunks of
+frames, so memory stays bounded however long the utterance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Iterator
+
+import numpy as np
+
+from synth.types import FRAME_RATE_HZ
+
+CHUNK_FRAMES = 64
+
+
+def shapes_duration_s(shapes) -> float:
+    """Duration (s) that ``shapes`` cover: the last frame's time plus one frame interval."""
+    times = np.asarray(shapes.times_s, dtype=np.float64)
+    if len(times) == 0:
+        return 0.0
+    step = float(np.median(np.diff(times))) if len(times) > 1 else 1.0 / FRAME_RATE_HZ
+    return float(times[-1] + step)
+
+
+def video_frame_count(duration_s: float, fps) -> int:
+    """Number of video frames for ``duration_s`` seconds at ``fps`` (at least one)."""
+    return max(1, int(round(float(duration_s) * float(Fraction(fps)))))
+
+
+@dataclass
+class FrameSamples:
+    """Shapes resampled to video frame times: arrays over ``n`` frames."""
+
+    times_s: np.ndarray
+    vertices: np.ndarray        # (n, 420, 3) mm
+    jaw_rotation: np.ndarray    # (n, 3, 3)
+    jaw_translation: np.ndarray  # (n, 3) mm
+    contacts: np.ndarray | None  # (n, 62) bool
+
+
+def _orthonormal(rotations: np.ndarray) -> np.ndarray:
+    """The nearest rotation to each matrix [shape=(n, 3, 3)] (polar decomposition via SVD)."""
+    u, _, vt = np.linalg.svd(rotations)
+    r = u @ vt
+    flip = np.linalg.det(r) < 0
+    if np.any(flip):
+        u[flip, :, -1] *= -1
+        r = u @ vt
+    return r
+
+
+def resample(shapes, epg, times_s: np.ndarray) -> FrameSamples:
+    """Shapes (and EPG contacts) at the given times [shape=(n,)] s, clamped to the shapes' span."""
+    src = np.asarray(shapes.times_s, dtype=np.float64)
+    t = np.clip(np.asarray(times_s, dtype=np.float64), src[0], src[-1])
+    upper = np.clip(np.searchsorted(src, t, side="right"), 1, max(1, len(src) - 1))
+    lower = upper - 1
+    if len(src) == 1:
+        lower = upper = np.zeros(len(t), dtype=np.int64)
+        frac = np.zeros(len(t))
+    else:
+        span = src[upper] - src[lower]
+        frac = np.clip(np.where(span > 0, (t - src[lower]) / np.where(span > 0, span, 1.0), 0.0), 0.0, 1.0)
+    w = frac[:, None, None]
+    verts = np.asarray(shapes.vertices)
+    vertices = verts[lower] * (1 - w) + verts[upper] * w
+    rot = np.asarray(shapes.jaw_rotation, dtype=np.float64)
+    rotation = _orthonormal(rot[lower] * (1 - w) + rot[upper] * w)
+    trans = np.asarray(shapes.jaw_translation, dtype=np.float64)
+    translation = trans[lower] * (1 - frac[:, None]) + trans[upper] * frac[:, None]
+    contacts = None
+    if epg is not None and len(np.asarray(epg.times_s)):
+        epg_times = np.asarray(epg.times_s, dtype=np.float64)
+        idx = np.clip(np.searchsorted(epg_times, t), 0, len(epg_times) - 1)
+        before = np.clip(idx - 1, 0, len(epg_times) - 1)
+        nearest = np.where(np.abs(epg_times[before] - t) <= np.abs(epg_times[idx] - t), before, idx)
+        contacts = np.asarray(epg.contacts, dtype=bool)[nearest]
+    return FrameSamples(times_s=t, vertices=vertices.astype(np.float32), jaw_rotation=rotation,
+                        jaw_translation=translation, contacts=contacts)
+
+
+def frame_times(shapes, fps, duration_s: float | None = None) -> np.ndarray:
+    """Times (s) of the video frames: ``k / fps`` for ``k`` in ``range(n)``, ``n`` from the duration."""
+    duration = shapes_duration_s(shapes) if duration_s is None else float(duration_s)
+    n = video_frame_count(duration, fps)
+    return np.arange(n, dtype=np.float64) / float(Fraction(fps))
+
+
+def video_frames(model, shapes, epg=None, *, fps=50, view: str = "sagittal", size=(640, 480),
+                 background=None, msaa: int = 4, duration_s: float | None = None,
+                 renderer=None) -> Iterator[np.ndarray]:
+    """Yield RGB frames [shape=(height, width, 3)] uint8 of ``shapes`` at ``fps`` frames/s.
+
+    ``shapes`` (100 Hz, :class:`synth.types.Shapes`) and ``epg`` (:class:`synth.types.EpgFrames`,
+    lights the electrodes in the ``palate`` view; may be ``None``) are resampled to the frame times.
+    ``duration_s`` sets the video's length (default: the shapes' span, see :func:`shapes_duration_s`);
+    frames past the last shape hold it. ``renderer`` reuses an open :class:`~render.scene.Renderer`
+    (then ``view``, ``size``, ``background`` and ``msaa`` are its own).
+    """
+    from .scene import DEFAULT_BACKGROUND, Renderer
+
+    times = frame_times(shapes, fps, duration_s)
+    own = renderer is None
+    if own:
+        renderer = Renderer(model, size=size, view=view, msaa=msaa,
+                            background=DEFAULT_BACKGROUND if background is None else background)
+    try:
+        for start in range(0, len(times), CHUNK_FRAMES):
+            chunk = resample(shapes, epg, times[start:start + CHUNK_FRAMES])
+            for k in range(len(chunk.times_s)):
+                contacts = None if chunk.contacts is None else chunk.contacts[k]
+                yield renderer.render(chunk.vertices[k], chunk.jaw_rotation[k], chunk.jaw_translation[k],
+                                      contacts)
+    finally:
+        if own:
+            renderer.close()

@@ -1,0 +1,87 @@
+"""Meshes to GPU buffers: smooth per-vertex normals (NumPy) and interleaved vertex buffers.
+
+Vertex layout of every surface buffer: ``in_position`` (3 float32, mm) then ``in_normal``
+(3 float32, unit) then ``in_colour`` (4 float32, RGB 0..1 and opacity): 40 bytes per vertex.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Smooth unit normals per vertex: the area-weighted sum of the adjacent faces' normals.
+
+    ``vertices`` [shape=(..., n_vertices, 3)] mm (any leading batch shape, e.g. frames);
+    ``faces`` [shape=(n_faces, 3)] vertex indices, counter-clockwise seen from outside.
+    Returns [shape=vertices.shape] float32; vertices in no face get ``(0, 0, 1)``.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    a, b, c = v[..., f[:, 0], :], v[..., f[:, 1], :], v[..., f[:, 2], :]
+    face_normals = np.cross(b - a, c - a)  # length = 2 x area: area weighting for free
+    n_vertices = v.shape[-2]
+    flat = face_normals.reshape(-1, f.shape[0], 3)  # (batch, faces, 3)
+    batch = flat.shape[0]
+    # Scatter each face normal to its three corners, all frames at once: one bincount per axis.
+    target = (np.arange(batch)[:, None, None] * n_vertices + f[None, :, :]).reshape(-1)
+    weights = np.repeat(flat, 3, axis=1).reshape(-1, 3)  # (batch * faces * 3, 3), corner-major per face
+    size = batch * n_vertices
+    normals = np.stack([np.bincount(target, weights=weights[:, axis], minlength=size) for axis in range(3)],
+                       axis=1).reshape(batch, n_vertices, 3)
+    length = np.linalg.norm(normals, axis=-1, keepdims=True)
+    fallback = np.array([0.0, 0.0, 1.0])
+    normals = np.where(length > 1e-12, normals / np.maximum(length, 1e-12), fallback)
+    return normals.reshape(v.shape).astype(np.float32)
+
+
+def interleave(positions: np.ndarray, normals: np.ndarray, colours: np.ndarray) -> np.ndarray:
+    """Pack positions and normals [shape=(n, 3)] and RGBA colours [shape=(n, 4)] into one float32
+    array [shape=(n, 10)]."""
+    n = positions.shape[0]
+    colours = np.broadcast_to(np.asarray(colours, dtype=np.float32), (n, 4))
+    return np.concatenate([positions, normals, colours], axis=1).astype(np.float32)
+
+
+class SurfaceBuffers:
+    """One triangle mesh on the GPU: a vertex buffer (positions, normals, colours) and an index buffer.
+
+    ``dynamic`` meshes (the tongue) are re-uploaded each frame with :meth:`update`; their normals
+    are recomputed from the new positions.
+    """
+
+    def __init__(self, ctx, program, vertices: np.ndarray, faces: np.ndarray, colours, *,
+                 dynamic: bool = False):
+        self.faces = np.ascontiguousarray(faces, dtype=np.int32)
+        self.n_vertices = int(np.asarray(vertices).shape[0])
+        self.colours = np.broadcast_to(np.asarray(colours, dtype=np.float32), (self.n_vertices, 4)).copy()
+        data = self._pack(np.asarray(vertices, dtype=np.float32))
+        self.vbo = ctx.buffer(data.tobytes(), dynamic=dynamic)
+        self.ibo = ctx.buffer(self.faces.tobytes())
+        self.vao = ctx.vertex_array(program, [(self.vbo, "3f 3f 4f", "in_position", "in_normal", "in_colour")],
+                                    index_buffer=self.ibo, index_element_size=4)
+
+    def _pack(self, vertices: np.ndarray) -> np.ndarray:
+        return interleave(vertices, vertex_normals(vertices, self.faces), self.colours)
+
+    def update(self, vertices: np.ndarray) -> None:
+        """Upload new positions [shape=(n_vertices, 3)] mm with freshly computed smooth normals."""
+        self.vbo.write(self._pack(np.asarray(vertices, dtype=np.float32)).tobytes())
+
+    def render(self) -> None:
+        self.vao.render()
+
+    def release(self) -> None:
+        for obj in (self.vao, self.vbo, self.ibo):
+            obj.release()
+
+
+def disc(segments: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """A unit disc in the xy plane as a triangle fan: vertices [shape=(segments+1, 2)] (centre
+    first) and faces [shape=(segments, 3)]."""
+    angles = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
+    rim = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    verts = np.vstack([[0.0, 0.0], rim]).astype(np.float32)
+    k = np.arange(segments)
+    faces = np.stack([np.zeros(segments, dtype=np.int64), 1 + k, 1 + (k + 1) % segments], axis=1)
+    return verts, faces.astype(np.int32)

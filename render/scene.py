@@ -1,0 +1,437 @@
+"""The scene: tongue, palate with upper teeth, lower jaw with teeth, EPG electrodes; three views.
+
+:class:`Renderer` draws one picture per call into an offscreen (multisampled) framebuffer and
+reads it back as an RGB array. The camera is fixed per view from the model's bounding box (rest
+shapes plus each parameter's extremes), so it never moves between frames.
+
+Views
+-----
+``sagittal``
+    From the speaker's left with the near half (y < 0) cut away along the midsagittal plane: the
+    classic intraoral picture, lips on the left. The tongue's cut face shows as a flat section.
+``three-quarter``
+    From the front left and a little above, looking into the mouth through the translucent palate.
+``palate``
+    From below, looking up at the palate (front at the top): the 62 EPG electrodes as small discs,
+    lit on contact, with the tongue as a translucent ghost and the lower jaw left out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from synth.errors import IntraoralError
+
+from .gl import create_context
+from .meshes import SurfaceBuffers, disc
+
+VIEWS: tuple[str, ...] = ("sagittal", "three-quarter", "palate")
+MAX_SIZE = 4096
+"""Largest width or height in pixels."""
+SHADER_DIR = Path(__file__).resolve().parent / "shaders"
+
+DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
+"""A dark slate: translucent tissue and lit electrodes read well against it."""
+
+# Colours (RGB 0..1) and opacities of the tissues.
+TONGUE_RGBA = (0.80, 0.34, 0.37, 1.0)
+TONGUE_SECTION = (0.60, 0.19, 0.23)
+PALATE_RGBA = (0.93, 0.66, 0.66, 0.30)
+TEETH_RGBA = (0.96, 0.94, 0.86, 0.85)
+JAW_RGBA = (0.86, 0.80, 0.70, 0.22)
+ELECTRODE_OFF = (0.42, 0.44, 0.48)
+ELECTRODE_ON = (1.00, 0.72, 0.10)
+
+
+def load_shader(name: str) -> str:
+    """The GLSL source ``render/shaders/<name>``."""
+    return (SHADER_DIR / name).read_text(encoding="utf-8")
+
+
+def load_program(ctx, name: str):
+    """Compile and link ``<name>.vert`` + ``<name>.frag`` from the shader folder."""
+    return ctx.program(vertex_shader=load_shader(f"{name}.vert"), fragment_shader=load_shader(f"{name}.frag"))
+
+
+# --------------------------------------------------------------------------------------------------
+# Camera
+
+
+@dataclass(frozen=True)
+class ViewSpec:
+    toward_eye: tuple[float, float, float]
+    """Direction from the scene's centre to the camera (world, need not be unit)."""
+    up: tuple[float, float, float]
+    fov_y_deg: float
+    clip_plane: tuple[float, float, float, float] | None
+    """Keep points with ``dot(plane, (p, 1)) >= 0``; ``None`` keeps everything."""
+    show_jaw: bool = True
+    show_electrodes: bool = False
+    tongue_ghost: bool = False
+    """Translucent tongue (the palate view shows the palate and electrodes through it)."""
+
+
+VIEW_SPECS: dict[str, ViewSpec] = {
+    "sagittal": ViewSpec(toward_eye=(0.0, -1.0, 0.0), up=(0.0, 0.0, 1.0), fov_y_deg=16.0,
+                         clip_plane=(0.0, 1.0, 0.0, 0.0)),
+    "three-quarter": ViewSpec(toward_eye=(-0.80, -0.80, 0.45), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
+                              clip_plane=None),
+    "palate": ViewSpec(toward_eye=(0.0, 0.0, -1.0), up=(-1.0, 0.0, 0.0), fov_y_deg=20.0,
+                       clip_plane=None, show_jaw=False, show_electrodes=True, tongue_ghost=True),
+}
+
+
+def _normalise(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A fixed perspective camera: eye position and unit axes (mm), projection parameters."""
+
+    eye: np.ndarray
+    right: np.ndarray
+    up: np.ndarray
+    forward: np.ndarray
+    fov_y_deg: float
+    aspect: float
+    near: float
+    far: float
+
+    def view_matrix(self) -> np.ndarray:
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3] = self.right, self.up, -self.forward
+        m[:3, 3] = -m[:3, :3] @ self.eye
+        return m
+
+    def projection_matrix(self) -> np.ndarray:
+        f = 1.0 / np.tan(np.radians(self.fov_y_deg) / 2)
+        n, fa = self.near, self.far
+        p = np.zeros((4, 4))
+        p[0, 0], p[1, 1] = f / self.aspect, f
+        p[2, 2], p[2, 3] = (fa + n) / (n - fa), 2 * fa * n / (n - fa)
+        p[3, 2] = -1.0
+        return p
+
+    def view_projection(self) -> np.ndarray:
+        return self.projection_matrix() @ self.view_matrix()
+
+
+def fit_camera(points: np.ndarray, spec: ViewSpec, aspect: float, margin: float = 0.06) -> Camera:
+    """The camera of ``spec`` placed so that all ``points`` [shape=(n, 3)] mm fill the picture.
+
+    The points' extent on the picture plane is centred, then the camera backs off until every point
+    lies inside the frustum with ``margin`` (fraction of the picture) to spare.
+    """
+    toward_eye = _normalise(spec.toward_eye)
+    forward = -toward_eye
+    right = _normalise(np.cross(forward, spec.up))
+    up = np.cross(right, forward)
+    p = np.asarray(points, dtype=np.float64)
+    a_r, a_u = p @ right, p @ up
+    centre_screen = np.array([(a_r.min() + a_r.max()) / 2, (a_u.min() + a_u.max()) / 2])
+    depth_mid = (p @ toward_eye).mean()
+    centre = centre_screen[0] * right + centre_screen[1] * up + depth_mid * toward_eye
+    rel = p - centre
+    r, u, d = rel @ right, rel @ up, rel @ toward_eye  # d > 0: towards the camera
+    tan_y = np.tan(np.radians(spec.fov_y_deg) / 2) * (1 - 2 * margin)
+    tan_x = tan_y * aspect
+    distance = float(np.max(np.maximum(d + np.abs(r) / tan_x, d + np.abs(u) / tan_y)))
+    eye = centre + distance * toward_eye
+    depth = (p - eye) @ forward  # distance of each point in front of the eye
+    near = max(1.0, float(depth.min()) * 0.5)
+    far = float(depth.max()) * 1.5 + 10.0
+    return Camera(eye=eye, right=right, up=up, forward=forward, fov_y_deg=spec.fov_y_deg,
+                  aspect=aspect, near=near, far=far)
+
+
+def framing_points(model) -> np.ndarray:
+    """Points the fixed camera must keep in view [shape=(n, 3)] mm: palate, jaw at rest and the
+    tongue at rest and at each parameter's extremes (A = -1 and +1 one at a time)."""
+    rest = np.asarray(model.rest_vertices, dtype=np.float64)
+    parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64), np.asarray(model.jaw_vertices, dtype=np.float64)]
+    weights = getattr(model, "weights", None)
+    directions = getattr(model, "directions", None)
+    if weights is not None and directions is not None:
+        offsets = np.asarray(weights)[:, :, None] * np.asarray(directions)  # (6, 420, 3)
+        parts += [rest + offsets.reshape(-1, *rest.shape)[g] * sign
+                  for g in range(offsets.shape[0]) for sign in (-1.0, 1.0)]
+    return np.vstack(parts)
+
+
+# --------------------------------------------------------------------------------------------------
+# Which vertices are teeth
+
+
+def _components(n_vertices: int, faces: np.ndarray) -> np.ndarray:
+    """Connected-component label per vertex of a triangle mesh."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, dtype=np.int64)
+    rows = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    cols = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices, n_vertices))
+    return connected_components(graph, directed=False)[1]
+
+
+def teeth_mask(model, part: str) -> np.ndarray:
+    """Boolean per vertex of ``model.<part>_vertices`` (part ``palate`` or ``jaw``): True on teeth.
+
+    Uses ``model.<part>_labels`` / ``<part>_teeth`` when the model provides them; otherwise every
+    connected component but the largest counts as teeth (separate tooth meshes); a single
+    component is treated as tissue only.
+    """
+    vertices = np.asarray(getattr(model, f"{part}_vertices"))
+    for name in (f"{part}_teeth", f"{part}_is_tooth", f"{part}_teeth_mask"):
+        mask = getattr(model, name, None)
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.dtype == bool and mask.shape == (len(vertices),):
+                return mask
+    labels = _components(len(vertices), getattr(model, f"{part}_faces"))
+    counts = np.bincount(labels)
+    if len(counts) < 2:
+        return np.zeros(len(vertices), dtype=bool)
+    return labels != int(np.argmax(counts))
+
+
+def _part_colours(mask: np.ndarray, tissue_rgba, teeth_rgba) -> np.ndarray:
+    return np.where(mask[:, None], np.asarray(teeth_rgba, np.float32), np.asarray(tissue_rgba, np.float32))
+
+
+# --------------------------------------------------------------------------------------------------
+# The renderer
+
+
+def _parse_size(size) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in size)
+    except (TypeError, ValueError):
+        raise IntraoralError(f"size: expected (width, height) in pixels, got {size!r}") from None
+    if not (1 <= width <= MAX_SIZE and 1 <= height <= MAX_SIZE):
+        raise IntraoralError(f"size: {width}x{height} pixels is out of range (1..{MAX_SIZE} each)")
+    return width, height
+
+
+def check_view(view: str) -> str:
+    """``view`` if it is one of :data:`VIEWS`, else :class:`IntraoralError`."""
+    if view not in VIEW_SPECS:
+        raise IntraoralError(f"view: unknown view {view!r}; expected one of {', '.join(VIEWS)}")
+    return view
+
+
+def _matrix_bytes(m: np.ndarray) -> bytes:
+    return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()  # GLSL is column-major
+
+
+class Renderer:
+    """Offscreen renderer of one model in one view at one size.
+
+    ``size`` (width, height) pixels; ``view`` one of :data:`VIEWS`; ``background`` RGB in 0..1;
+    ``msaa`` samples per pixel for antialiasing (0 or 1: none; capped at what the driver offers).
+    Use as a context manager or call :meth:`close` to free the OpenGL context.
+    """
+
+    def __init__(self, model, *, size=(640, 480), view: str = "sagittal", background=DEFAULT_BACKGROUND,
+                 msaa: int = 4):
+        import moderngl
+
+        self.width, self.height = _parse_size(size)
+        self.view = check_view(view)
+        self.spec = VIEW_SPECS[view]
+        self.background = tuple(float(c) for c in background)
+        if len(self.background) != 3 or not all(0.0 <= c <= 1.0 for c in self.background):
+            raise IntraoralError(f"background: expected three numbers in 0..1, got {background!r}")
+        self.model = model
+        self.n_vertices = int(np.asarray(model.rest_vertices).shape[0])
+        self.ctx = ctx = create_context()
+        self._moderngl = moderngl
+        self.samples = 0 if msaa is None or int(msaa) <= 1 else min(int(msaa), int(ctx.max_samples))
+
+        size = (self.width, self.height)
+        self._resolve = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=3)])
+        if self.samples:
+            self._target = ctx.framebuffer(
+                color_attachments=[ctx.renderbuffer(size, components=4, samples=self.samples)],
+                depth_attachment=ctx.depth_renderbuffer(size, samples=self.samples))
+        else:
+            self._target = ctx.framebuffer(
+                color_attachments=[ctx.renderbuffer(size, components=4)],
+                depth_attachment=ctx.depth_renderbuffer(size))
+
+        self.camera = fit_camera(framing_points(model), self.spec, self.width / self.height)
+        self._surface = load_program(ctx, "surface")
+        self._tongue = SurfaceBuffers(ctx, self._surface, model.rest_vertices, model.faces, TONGUE_RGBA,
+                                      dynamic=True)
+        self._palate = SurfaceBuffers(ctx, self._surface, model.palate_vertices, model.palate_faces,
+                                      _part_colours(teeth_mask(model, "palate"), PALATE_RGBA, TEETH_RGBA))
+        self._jaw = SurfaceBuffers(ctx, self._surface, model.jaw_vertices, model.jaw_faces,
+                                   _part_colours(teeth_mask(model, "jaw"), JAW_RGBA, TEETH_RGBA))
+        self._setup_uniforms()
+        self._electrodes = self._electrode_buffers() if self.spec.show_electrodes else None
+
+    # -- set-up ------------------------------------------------------------------------------------
+
+    def _setup_uniforms(self) -> None:
+        cam, prog = self.camera, self._surface
+        prog["u_view_projection"].write(_matrix_bytes(cam.view_projection()))
+        prog["u_eye"].value = tuple(cam.eye)
+        key = _normalise(-cam.forward * 0.8 + cam.up * 0.9 - cam.right * 0.5)
+        fill = _normalise(-cam.forward * 0.7 - cam.up * 0.3 + cam.right * 0.8)
+        prog["u_key_direction"].value = tuple(key)
+        prog["u_fill_direction"].value = tuple(fill)
+        plane = self.spec.clip_plane or (0.0, 0.0, 0.0, 1.0)
+        prog["u_clip_plane"].value = tuple(float(c) for c in plane)
+        prog["u_section_colour"].value = TONGUE_SECTION
+
+    def _electrode_buffers(self):
+        ctx = self.ctx
+        program = load_program(ctx, "electrode")
+        corners, faces = disc(20)
+        centres = np.asarray(self.model.electrodes, dtype=np.float32)
+        self._n_electrodes = len(centres)
+        cam = self.camera
+        program["u_view_projection"].write(_matrix_bytes(cam.view_projection()))
+        program["u_right"].value = tuple(cam.right)
+        program["u_up"].value = tuple(cam.up)
+        program["u_toward_eye"].value = tuple(-cam.forward * 0.6)
+        program["u_radius"].value = float(self._electrode_radius(centres))
+        program["u_off_colour"].value = ELECTRODE_OFF
+        program["u_on_colour"].value = ELECTRODE_ON
+        corner_buf = ctx.buffer(corners.tobytes())
+        index_buf = ctx.buffer(faces.tobytes())
+        centre_buf = ctx.buffer(centres.tobytes())
+        lit_buf = ctx.buffer(np.zeros(len(centres), np.float32).tobytes(), dynamic=True)
+        vao = ctx.vertex_array(program, [(corner_buf, "2f", "in_corner"),
+                                         (centre_buf, "3f/i", "in_centre"),
+                                         (lit_buf, "1f/i", "in_lit")],
+                               index_buffer=index_buf, index_element_size=4)
+        return {"program": program, "vao": vao, "lit": lit_buf,
+                "buffers": (corner_buf, index_buf, centre_buf, lit_buf)}
+
+    @staticmethod
+    def _electrode_radius(centres: np.ndarray) -> float:
+        """A disc radius (mm) of about a third of the typical electrode spacing, at most 1.4 mm."""
+        if len(centres) < 2:
+            return 1.0
+        d = np.linalg.norm(centres[:, None] - centres[None], axis=-1)
+        d[d == 0] = np.inf
+        spacing = float(np.median(d.min(axis=1)))
+        return float(np.clip(spacing * 0.34, 0.5, 1.4))
+
+    # -- drawing -----------------------------------------------------------------------------------
+
+    def _draw_surface(self, mesh: SurfaceBuffers, model_matrix: np.ndarray, *, alpha: float, rim: float,
+                      specular: float, shininess: float, section: bool) -> None:
+        prog = self._surface
+        prog["u_model"].write(_matrix_bytes(model_matrix))
+        prog["u_alpha"].value = alpha
+        prog["u_rim"].value = rim
+        prog["u_specular"].value = specular
+        prog["u_shininess"].value = shininess
+        prog["u_section"].value = section
+        mesh.render()
+
+    def _draw_translucent(self, mesh: SurfaceBuffers, model_matrix: np.ndarray, *, rim: float = 0.6,
+                          alpha: float = 1.0) -> None:
+        """Back faces first, then front faces, blended without writing depth."""
+        mgl, ctx = self._moderngl, self.ctx
+        ctx.enable(mgl.CULL_FACE)
+        for face in ("front", "back"):  # culling front faces draws the back ones first
+            ctx.cull_face = face
+            self._draw_surface(mesh, model_matrix, alpha=alpha, rim=rim, specular=0.25, shininess=40.0,
+                               section=False)
+        ctx.disable(mgl.CULL_FACE)
+
+    def render(self, vertices: np.ndarray, jaw_R: np.ndarray, jaw_t: np.ndarray,
+               contacts: np.ndarray | None = None) -> np.ndarray:
+        """One picture [shape=(height, width, 3)] uint8 RGB, top row first.
+
+        ``vertices`` [shape=(420, 3)] mm tongue surface; ``jaw_R`` [shape=(3, 3)] and ``jaw_t``
+        [shape=(3,)] mm place the lower jaw (``p' = R @ p + t``); ``contacts`` [shape=(62,)] bool
+        lights electrodes in the palate view (ignored in other views).
+        """
+        mgl, ctx = self._moderngl, self.ctx
+        vertices = np.asarray(vertices, dtype=np.float32)
+        if vertices.shape != (self.n_vertices, 3):
+            raise ValueError(f"vertices: expected shape ({self.n_vertices}, 3), got {vertices.shape}")
+        jaw = np.eye(4)
+        jaw[:3, :3] = np.asarray(jaw_R, dtype=np.float64).reshape(3, 3)
+        jaw[:3, 3] = np.asarray(jaw_t, dtype=np.float64).reshape(3)
+        identity = np.eye(4)
+        self._tongue.update(vertices)
+
+        self._target.use()
+        ctx.viewport = (0, 0, self.width, self.height)
+        ctx.clear(*self.background, 1.0, depth=1.0)
+        ctx.enable(mgl.DEPTH_TEST)
+        ctx.disable(mgl.BLEND | mgl.CULL_FACE)
+        self._set_depth_write(True)
+        spec = self.spec
+        cut = spec.clip_plane is not None
+
+        if spec.tongue_ghost:
+            # Palate view: opaque palate and teeth, translucent tongue, electrodes on top.
+            opaque = 1.0 / min(PALATE_RGBA[3], TEETH_RGBA[3])  # scales every vertex's opacity to >= 1
+            self._draw_surface(self._palate, identity, alpha=opaque, rim=0.0, specular=0.15,
+                               shininess=30.0, section=False)
+            ctx.enable(mgl.BLEND)
+            ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
+            self._set_depth_write(False)
+            self._draw_surface(self._tongue, identity, alpha=0.38, rim=0.5, specular=0.2, shininess=24.0,
+                               section=False)
+            self._set_depth_write(True)
+            ctx.disable(mgl.BLEND)
+            if self._electrodes is not None:
+                lit = np.zeros(self._n_electrodes, np.float32)
+                if contacts is not None:
+                    c = np.asarray(contacts, dtype=bool).reshape(-1)
+                    lit[: min(len(c), len(lit))] = c[: len(lit)]
+                self._electrodes["lit"].write(lit.tobytes())
+                self._electrodes["vao"].render(instances=self._n_electrodes)
+        else:
+            self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
+                               section=cut)
+            ctx.enable(mgl.BLEND)
+            ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
+            self._set_depth_write(False)
+            parts = [(self._palate, identity, self.model.palate_vertices)]
+            if spec.show_jaw:
+                parts.append((self._jaw, jaw, self.model.jaw_vertices))
+            # far part first
+            parts.sort(key=lambda p: -float(np.linalg.norm(np.asarray(p[2]).mean(axis=0) - self.camera.eye)))
+            for mesh, matrix, _ in parts:
+                self._draw_translucent(mesh, matrix)
+            self._set_depth_write(True)
+            ctx.disable(mgl.BLEND)
+
+        if self.samples:
+            ctx.copy_framebuffer(self._resolve, self._target)
+            source = self._resolve
+        else:
+            source = self._target
+        data = source.read(components=3, alignment=1)
+        image = np.frombuffer(data, dtype=np.uint8).reshape(self.height, self.width, 3)
+        return np.ascontiguousarray(image[::-1])
+
+    def _set_depth_write(self, on: bool) -> None:
+        self._target.depth_mask = on
+
+    # -- lifetime ----------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Free the OpenGL context and everything on it."""
+        if getattr(self, "ctx", None) is not None:
+            self.ctx.release()
+            self.ctx = None
+
+    def __enter__(self) -> "Renderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

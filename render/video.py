@@ -1,0 +1,224 @@
+"""MP4 output: H.264 (libx264, yuv420p) video plus AAC audio through PyAV, written atomically.
+
+Frames are streamed: each RGB frame goes to the encoder as soon as it is made (an encoder thread
+works while the caller renders the next one), so the whole video is never held in memory. The audio
+track is cut or padded with silence to exactly the video's length, ``n_frames / fps`` seconds; with
+no audio a silent track is written, so every file has one H.264 and one AAC stream.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import sys
+import threading
+from fractions import Fraction
+from typing import Iterable
+
+import numpy as np
+
+from synth.atomic import atomic_output
+from synth.errors import IntraoralError
+
+SILENT_SAMPLE_RATE = 48000
+"""Sample rate (Hz) of the silent track written when no audio is given."""
+MAX_FPS = 240
+AAC_FRAME_SAMPLES = 1024
+_QUEUE_FRAMES = 8  # frames buffered between the renderer and the encoder
+
+
+def check_fps(fps) -> int | Fraction:
+    """``fps`` as an int or Fraction in (0, 240], else :class:`IntraoralError`."""
+    try:
+        value = Fraction(fps).limit_denominator(1001)
+    except (TypeError, ValueError):
+        raise IntraoralError(f"fps: expected a number of frames per second, got {fps!r}") from None
+    if not (0 < value <= MAX_FPS):
+        raise IntraoralError(f"fps: {fps} is out of range (0 < fps <= {MAX_FPS})")
+    return int(value) if value.denominator == 1 else value
+
+
+def _mono_float(audio, sample_rate) -> tuple[np.ndarray, int]:
+    samples = np.asarray(audio, dtype=np.float32)
+    if samples.ndim == 2:  # (n, channels): mix down
+        samples = samples.mean(axis=1)
+    if samples.ndim != 1:
+        raise IntraoralError(f"audio: expected mono samples [shape=(n,)], got shape {samples.shape}")
+    if sample_rate is None or int(sample_rate) <= 0:
+        raise IntraoralError(f"audio: a positive sample rate is needed, got {sample_rate!r}")
+    if not np.all(np.isfinite(samples)):
+        raise IntraoralError("audio: samples contain NaN or infinity")
+    return np.clip(samples, -1.0, 1.0), int(sample_rate)
+
+
+class _Muxer:
+    """Owns the container and both encoders; used from the encoder thread only."""
+
+    def __init__(self, path: str, width: int, height: int, fps, audio: np.ndarray | None, sample_rate: int):
+        import av
+
+        self.container = av.open(path, mode="w", format="mp4")
+        self.video = self.container.add_stream("libx264", rate=fps)
+        self.video.width, self.video.height, self.video.pix_fmt = width, height, "yuv420p"
+        self.video.options = {"preset": "veryfast", "crf": "20"}
+        self.video.codec_context.thread_count = max(1, min(4, os.cpu_count() or 1))
+        self.audio_stream = self.container.add_stream("aac", rate=sample_rate)
+        self.audio_stream.layout = "mono"
+        self.audio_stream.bit_rate = 96000
+        self.fps = Fraction(fps)
+        self.sample_rate = sample_rate
+        self.audio = audio
+        self.samples_written = 0
+        self.frames_written = 0
+        self._av = av
+
+    def add_frame(self, rgb: np.ndarray) -> None:
+        frame = self._av.VideoFrame.from_ndarray(rgb, format="rgb24")
+        frame.pts = self.frames_written
+        for packet in self.video.encode(frame):
+            self.container.mux(packet)
+        self.frames_written += 1
+        # keep the audio interleaved: encode it up to the end of this frame, whole AAC frames only
+        self._audio_until(self._samples_at(self.frames_written), whole_frames=True)
+
+    def _samples_at(self, n_frames: int) -> int:
+        return int(round(n_frames / self.fps * self.sample_rate))
+
+    def _audio_until(self, end_sample: int, *, whole_frames: bool) -> None:
+        while self.samples_written < end_sample:
+            count = min(AAC_FRAME_SAMPLES, end_sample - self.samples_written)
+            if whole_frames and count < AAC_FRAME_SAMPLES:
+                return
+            start = self.samples_written
+            chunk = np.zeros(count, dtype=np.float32)
+            if self.audio is not None and start < len(self.audio):
+                part = self.audio[start:start + count]
+                chunk[: len(part)] = part
+            frame = self._av.AudioFrame.from_ndarray(chunk[None, :], format="fltp", layout="mono")
+            frame.sample_rate = self.sample_rate
+            frame.pts = start
+            for packet in self.audio_stream.encode(frame):
+                self.container.mux(packet)
+            self.samples_written += count
+
+    def finish(self) -> None:
+        self._audio_until(self._samples_at(self.frames_written), whole_frames=False)
+        for packet in self.video.encode():
+            self.container.mux(packet)
+        for packet in self.audio_stream.encode():
+            self.container.mux(packet)
+        self.container.close()
+
+    def abort(self) -> None:
+        try:
+            self.container.close()
+        except Exception:  # the file is deleted anyway
+            pass
+
+
+def _check_frame(frame, size: tuple[int, int] | None) -> np.ndarray:
+    rgb = np.asarray(frame)
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"frames: expected uint8 RGB arrays [shape=(h, w, 3)], got {rgb.dtype} {rgb.shape}")
+    if size is not None and rgb.shape[:2] != size:
+        raise ValueError(f"frames: frame of shape {rgb.shape[:2]} after frames of {size}")
+    return np.ascontiguousarray(rgb)
+
+
+def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, sample_rate=None,
+                progress: bool = False, total_frames: int | None = None) -> int:
+    """Encode RGB frames (and audio) into an MP4 at ``path``; return the number of video frames.
+
+    ``frames_iter`` yields uint8 arrays [shape=(height, width, 3)] (even width and height); they
+    are consumed one at a time. ``fps`` frames per second; ``audio`` float samples [shape=(n,)] in
+    -1..1 at ``sample_rate`` Hz, or ``None`` for a silent track. The audio is cut or padded to the
+    video's duration ``n_frames / fps`` s. ``progress`` shows a progress bar on stderr when it is a
+    terminal (``total_frames`` gives its length). The file appears only when complete.
+    """
+    fps = check_fps(fps)
+    if audio is not None:
+        samples, rate = _mono_float(audio, sample_rate)
+    else:
+        samples, rate = None, int(sample_rate) if sample_rate else SILENT_SAMPLE_RATE
+    bar = None
+    if progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=total_frames, unit="frame", desc="video", file=sys.stderr, leave=False)
+
+    frames = iter(frames_iter)
+    with atomic_output(path) as tmp:
+        first = next(frames, None)
+        if first is None:
+            raise IntraoralError(f"{path}: no frames to write")
+        first = _check_frame(first, None)
+        height, width = first.shape[:2]
+        if width % 2 or height % 2:
+            raise IntraoralError(f"size: {width}x{height}: H.264 yuv420p video needs an even width and height")
+        muxer = _Muxer(str(tmp), width, height, fps, samples, rate)
+        try:
+            n = _encode_all(muxer, first, frames, (height, width), bar)
+        except BaseException:
+            muxer.abort()
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+    return n
+
+
+def _encode_all(muxer: _Muxer, first: np.ndarray, frames, size, bar) -> int:
+    """Render (the caller's iterator, this thread) and encode (a worker thread) side by side."""
+    work: queue.Queue = queue.Queue(maxsize=_QUEUE_FRAMES)
+    failure: list[BaseException] = []
+    stop = threading.Event()
+
+    def encoder() -> None:
+        try:
+            while True:
+                item = work.get()
+                if item is None or stop.is_set():
+                    return
+                muxer.add_frame(item)
+        except BaseException as exc:  # handed to the caller's thread
+            failure.append(exc)
+            stop.set()
+
+    def put(item) -> None:
+        while not stop.is_set():
+            try:
+                work.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+    worker = threading.Thread(target=encoder, name="intraoral-encoder", daemon=True)
+    worker.start()
+    count = 0
+    try:
+        put(first)
+        count = 1
+        if bar is not None:
+            bar.update(1)
+        for frame in frames:
+            if stop.is_set():
+                break
+            put(_check_frame(frame, size))
+            count += 1
+            if bar is not None:
+                bar.update(1)
+        put(None)
+    except BaseException:
+        stop.set()
+        raise
+    finally:
+        if stop.is_set():  # unblock a waiting encoder
+            try:
+                work.put_nowait(None)
+            except queue.Full:
+                pass
+        worker.join()
+    if failure:
+        raise failure[0]
+    muxer.finish()
+    return count
