@@ -134,7 +134,94 @@ def register_audio(sub, parent) -> None:
 
 
 def register_render(sub, parent) -> None:
-    return None
+    p = sub.add_parser("render", parents=[parent],
+                       help="articulatory trajectories (CSV/JSON/NPZ) -> MP4 of the tongue inside the mouth")
+    p.add_argument("trajectories", metavar="TRAJECTORIES", help="trajectory file (.csv, .json, .npz)")
+    p.add_argument("--audio", metavar="WAV", help="audio to put under the picture (WAV/FLAC); default silence")
+    p.add_argument("-o", "--output", metavar="FILE.mp4", required=True)
+    add_video_arguments(p)
+    p.set_defaults(run=run_render)
+
+    p = sub.add_parser("still", parents=[parent], help="one picture (PNG) of the mouth at a moment of an utterance")
+    add_text_arguments(p, required=False)
+    p.add_argument("--trajectories", metavar="FILE", help="trajectory file instead of text")
+    p.add_argument("--at", metavar="SECONDS", type=float, required=True, help="moment to show, in seconds")
+    p.add_argument("-o", "--output", metavar="FILE.png", required=True)
+    p.add_argument("--view", default="sagittal", help="sagittal (default), three-quarter or palate")
+    p.add_argument("--size", default="640x480", metavar="WxH", help="picture size in pixels (default 640x480)")
+    p.add_argument("--background", default=None, metavar="COLOR", help="background colour, e.g. white or #202830")
+    p.add_argument("--no-msaa", action="store_true", help="turn antialiasing off")
+    p.add_argument("--model", metavar="FILE", help="tongue model file (default: the shipped speaker)")
+    p.set_defaults(run=run_still)
+
+
+def run_render(args) -> int:
+    from render.video import check_video_options
+    from synth import pipeline
+    from synth.formats import read_trajectories
+
+    check_video_options(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
+                        frames_dir=args.frames)
+    trajectories = read_trajectories(args.trajectories)
+    audio = sample_rate = None
+    if args.audio is not None:
+        audio, sample_rate = _read_audio_file(args.audio)
+        pipeline.check_audio_matches_timing(len(audio) / float(sample_rate),
+                                            trajectories.n_frames / pipeline.FRAME_RATE_HZ)
+    result = pipeline.result_from_trajectories(trajectories, audio, sample_rate, model=args.model)
+    result.write_video(args.output, **video_options(args))
+    info(args, f"wrote {args.output} ({result.duration_s:.2f} s)")
+    return 0
+
+
+def _read_audio_file(path):
+    """(samples, rate) of a WAV/FLAC file, through synth.audio when it is there."""
+    try:
+        from synth.audio import read_audio
+    except ImportError:  # the audio stage not merged: read it directly
+        import soundfile
+
+        try:
+            samples, rate = soundfile.read(str(path), dtype="float32", always_2d=False)
+        except (OSError, RuntimeError) as exc:
+            raise IntraoralError(f"{path}: cannot read audio: {exc}") from None
+        return (samples.mean(axis=1) if samples.ndim == 2 else samples), int(rate)
+    return read_audio(path)
+
+
+def run_still(args) -> int:
+    import numpy as np
+
+    from render.frames import resample
+    from render.scene import Renderer, check_view, parse_background, parse_size
+    from render.video import write_png
+    from synth import pipeline
+    from synth.atomic import check_writable
+
+    check_writable(args.output)
+    view, size, background = check_view(args.view), parse_size(args.size), parse_background(args.background)
+    text = read_text_argument(args)
+    if args.trajectories is not None:
+        if text is not None:
+            raise IntraoralError("give either TEXT or --trajectories FILE, not both")
+        from synth.formats import read_trajectories
+
+        result = pipeline.result_from_trajectories(read_trajectories(args.trajectories), model=args.model)
+    elif text is None:
+        raise IntraoralError("no input: pass TEXT, '-', --text-file FILE or --trajectories FILE")
+    else:
+        result = pipeline.synthesise(text, user_lexicons=args.lexicon, model=args.model)
+    duration = result.duration_s
+    if not 0.0 <= args.at <= duration:
+        raise IntraoralError(f"--at {args.at:g}: outside the utterance, which lasts {duration:.3f} s")
+    sample = resample(result.shapes, result.epg, np.array([args.at]))
+    contacts = None if sample.contacts is None else sample.contacts[0]
+    with Renderer(result.model, size=size, view=view, background=background,
+                  msaa=0 if args.no_msaa else 4) as renderer:
+        picture = renderer.render(sample.vertices[0], sample.jaw_rotation[0], sample.jaw_translation[0], contacts)
+    write_png(args.output, picture)
+    info(args, f"wrote {args.output} ({view} view at {args.at:g} s)")
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------

@@ -7,6 +7,8 @@ saying which Debian packages to install.
 
 from __future__ import annotations
 
+import os
+
 from synth.errors import MissingDependencyError
 
 GL_VERSION = 330
@@ -19,7 +21,8 @@ def create_context():
     """A new standalone moderngl context on EGL, requiring OpenGL 3.3 core.
 
     Raises :class:`MissingDependencyError` (one line) when moderngl, EGL or OpenGL is unavailable.
-    ``GLCONTEXT_LINUX_LIBEGL`` / ``GLCONTEXT_LINUX_LIBGL`` (read by glcontext) choose other libraries.
+    ``INTRAORAL_EGL_LIBRARY`` (or glcontext's own ``GLCONTEXT_LINUX_LIBEGL``) names another EGL
+    library, ``INTRAORAL_GL_LIBRARY`` (``GLCONTEXT_LINUX_LIBGL``) another OpenGL library.
     """
     try:
         import moderngl
@@ -27,7 +30,10 @@ def create_context():
         raise MissingDependencyError(f"rendering needs the Python package moderngl ({exc}); "
                                      "reinstall intraoral with its dependencies") from None
     try:
-        ctx = moderngl.create_standalone_context(backend="egl", require=GL_VERSION)
+        libraries = {key: os.environ[name] for key, name in (("libegl", "INTRAORAL_EGL_LIBRARY"),
+                                                              ("libgl", "INTRAORAL_GL_LIBRARY"))
+                     if os.environ.get(name)}
+        ctx = moderngl.create_standalone_context(backend="egl", require=GL_VERSION, **libraries)
     except Exception as exc:  # glcontext raises plain Exception ("libEGL.so.1 not loaded", ...)
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise MissingDependencyError(f"cannot create an OpenGL context through EGL ({reason}); "

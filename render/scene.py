@@ -150,10 +150,14 @@ def fit_camera(points: np.ndarray, spec: ViewSpec, aspect: float, margin: float 
 
 
 def framing_points(model) -> np.ndarray:
-    """Points the fixed camera must keep in view [shape=(n, 3)] mm: palate, jaw at rest and the
-    tongue at rest and at each parameter's extremes (A = -1 and +1 one at a time)."""
+    """Points the fixed camera must keep in view [shape=(n, 3)] mm: palate, the jaw at rest and at
+    JH = -1 and +1, and the tongue at rest and at each parameter's extremes (A = -1 and +1 one at a
+    time)."""
     rest = np.asarray(model.rest_vertices, dtype=np.float64)
-    parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64), np.asarray(model.jaw_vertices, dtype=np.float64)]
+    jaw = np.asarray(model.jaw_vertices, dtype=np.float64)
+    parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64), jaw]
+    rotations, translations = model.jaw_transform(np.array([-1.0, 1.0]))  # jaw closed and fully open
+    parts += [jaw @ np.asarray(R).T + np.asarray(t) for R, t in zip(rotations, translations)]
     weights = getattr(model, "weights", None)
     directions = getattr(model, "directions", None)
     if weights is not None and directions is not None:
@@ -208,7 +212,14 @@ def _part_colours(mask: np.ndarray, tissue_rgba, teeth_rgba) -> np.ndarray:
 # The renderer
 
 
-def _parse_size(size) -> tuple[int, int]:
+def parse_size(size) -> tuple[int, int]:
+    """``(width, height)`` pixels from ``"WxH"`` or a pair; :class:`IntraoralError` unless both are
+    whole numbers in 1..:data:`MAX_SIZE`."""
+    if isinstance(size, str):
+        parts = size.lower().replace("×", "x").split("x")
+        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+            raise IntraoralError(f"size: expected WIDTHxHEIGHT in pixels (e.g. 640x480), got {size!r}")
+        size = tuple(int(p) for p in parts)
     try:
         width, height = (int(v) for v in size)
     except (TypeError, ValueError):
@@ -216,6 +227,34 @@ def _parse_size(size) -> tuple[int, int]:
     if not (1 <= width <= MAX_SIZE and 1 <= height <= MAX_SIZE):
         raise IntraoralError(f"size: {width}x{height} pixels is out of range (1..{MAX_SIZE} each)")
     return width, height
+
+
+def parse_background(colour) -> tuple[float, float, float]:
+    """RGB in 0..1 from a colour name or ``#rrggbb`` (matplotlib's names), ``"r,g,b"`` (0..255, or
+    0..1 when all are at most 1), a triple, or ``None`` for :data:`DEFAULT_BACKGROUND`."""
+    if colour is None:
+        return DEFAULT_BACKGROUND
+    if isinstance(colour, str):
+        text = colour.strip()
+        if "," in text:
+            try:
+                values = tuple(float(v) for v in text.split(","))
+            except ValueError:
+                raise IntraoralError(f"background: expected a colour name, #rrggbb or r,g,b, got {colour!r}") from None
+            if len(values) != 3 or not all(0 <= v <= 255 for v in values):
+                raise IntraoralError(f"background: r,g,b needs three numbers in 0..255, got {colour!r}")
+            return values if max(values) <= 1 else tuple(v / 255 for v in values)
+        from matplotlib.colors import to_rgb
+
+        try:
+            return tuple(float(c) for c in to_rgb(text))
+        except ValueError:
+            raise IntraoralError(f"background: unknown colour {colour!r}; expected a name (white, black, "
+                                 f"lightgrey...), #rrggbb or r,g,b") from None
+    values = tuple(float(c) for c in colour)
+    if len(values) != 3 or not all(0.0 <= c <= 1.0 for c in values):
+        raise IntraoralError(f"background: expected three numbers in 0..1, got {colour!r}")
+    return values
 
 
 def check_view(view: str) -> str:
@@ -232,7 +271,8 @@ def _matrix_bytes(m: np.ndarray) -> bytes:
 class Renderer:
     """Offscreen renderer of one model in one view at one size.
 
-    ``size`` (width, height) pixels; ``view`` one of :data:`VIEWS`; ``background`` RGB in 0..1;
+    ``size`` (width, height) pixels or ``"WxH"``; ``view`` one of :data:`VIEWS`; ``background`` RGB
+    in 0..1 or a colour string (see :func:`parse_background`);
     ``msaa`` samples per pixel for antialiasing (0 or 1: none; capped at what the driver offers).
     Use as a context manager or call :meth:`close` to free the OpenGL context.
     """
@@ -241,12 +281,10 @@ class Renderer:
                  msaa: int = 4):
         import moderngl
 
-        self.width, self.height = _parse_size(size)
+        self.width, self.height = parse_size(size)
         self.view = check_view(view)
         self.spec = VIEW_SPECS[view]
-        self.background = tuple(float(c) for c in background)
-        if len(self.background) != 3 or not all(0.0 <= c <= 1.0 for c in self.background):
-            raise IntraoralError(f"background: expected three numbers in 0..1, got {background!r}")
+        self.background = parse_background(background)
         self.model = model
         self.n_vertices = int(np.asarray(model.rest_vertices).shape[0])
         self.ctx = ctx = create_context()
@@ -357,6 +395,7 @@ class Renderer:
         lights electrodes in the palate view (ignored in other views).
         """
         mgl, ctx = self._moderngl, self.ctx
+        ctx.__enter__()  # make this renderer's context current: several may be open at once
         vertices = np.asarray(vertices, dtype=np.float32)
         if vertices.shape != (self.n_vertices, 3):
             raise ValueError(f"vertices: expected shape ({self.n_vertices}, 3), got {vertices.shape}")
@@ -427,6 +466,7 @@ class Renderer:
     def close(self) -> None:
         """Free the OpenGL context and everything on it."""
         if getattr(self, "ctx", None) is not None:
+            self.ctx.__enter__()
             self.ctx.release()
             self.ctx = None
 

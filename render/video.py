@@ -147,6 +147,17 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
         bar = tqdm(total=total_frames, unit="frame", desc="video", file=sys.stderr, leave=False)
 
     frames = iter(frames_iter)
+    try:
+        return _write_frames(path, frames, fps, samples, rate, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+        close = getattr(frames, "close", None)
+        if close is not None:  # a generator holding a renderer frees it now, not at garbage collection
+            close()
+
+
+def _write_frames(path, frames, fps, samples, rate, bar) -> int:
     with atomic_output(path) as tmp:
         first = next(frames, None)
         if first is None:
@@ -161,9 +172,6 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
         except BaseException:
             muxer.abort()
             raise
-        finally:
-            if bar is not None:
-                bar.close()
     return n
 
 
@@ -222,3 +230,86 @@ def _encode_all(muxer: _Muxer, first: np.ndarray, frames, size, bar) -> int:
         raise failure[0]
     muxer.finish()
     return count
+
+
+# --------------------------------------------------------------------------------------------------
+# Pictures and whole results
+
+
+def write_png(path, rgb: np.ndarray) -> None:
+    """Write one RGB picture [shape=(h, w, 3)] uint8 as a PNG at ``path``, atomically."""
+    from matplotlib.image import imsave
+
+    with atomic_output(path) as tmp:
+        imsave(str(tmp), np.asarray(rgb, dtype=np.uint8), format="png")
+
+
+def _saving_frames(frames, folder, written: list) -> Iterable[np.ndarray]:
+    """Pass frames through, writing each as ``folder/frame_00000.png`` on the way."""
+    from pathlib import Path
+
+    for k, frame in enumerate(frames):
+        target = Path(folder) / f"frame_{k:05d}.png"
+        write_png(target, frame)
+        written.append(target)
+        yield frame
+
+
+def check_video_options(path, *, view="sagittal", size=(640, 480), fps=50, background=None,
+                        frames_dir=None) -> dict:
+    """Validate video options before any work; return them parsed (view, size, fps, background).
+
+    One :class:`IntraoralError` line for an unwritable ``path``, unknown view, zero, huge or odd
+    size (H.264 yuv420p needs even sides), bad fps or colour, or a ``frames_dir`` that is no folder.
+    """
+    from pathlib import Path
+
+    from synth.atomic import check_writable
+
+    from .scene import check_view, parse_background, parse_size
+
+    check_writable(path)
+    width, height = parse_size(size)
+    if width % 2 or height % 2:
+        raise IntraoralError(f"size: {width}x{height}: H.264 yuv420p video needs an even width and height "
+                             f"(e.g. {width + width % 2}x{height + height % 2})")
+    options = {"view": check_view(view), "size": (width, height), "fps": check_fps(fps),
+               "background": parse_background(background)}
+    if frames_dir is not None:
+        folder = Path(frames_dir)
+        if folder.exists() and not folder.is_dir():
+            raise IntraoralError(f"--frames {folder}: exists and is not a folder")
+        if not folder.exists() and not folder.parent.is_dir():
+            raise IntraoralError(f"--frames {folder}: cannot create it, folder {folder.parent} does not exist")
+    return options
+
+
+def write_result_video(result, path, *, view: str = "sagittal", size=(640, 480), fps=50, background=None,
+                       msaa: int = 4, frames_dir=None, progress: bool = False) -> int:
+    """Render a :class:`synth.pipeline.Result` (shapes, EPG, audio) to an MP4 at ``path``.
+
+    The video lasts ``result.duration_s`` (the audio's length when there is audio); the shapes are
+    resampled to ``fps``. ``frames_dir`` also saves every frame as a PNG there. Returns the number
+    of video frames. Options as in :func:`check_video_options`; ``msaa`` samples (0 = off).
+    """
+    from pathlib import Path
+
+    from .frames import video_frame_count, video_frames
+
+    options = check_video_options(path, view=view, size=size, fps=fps, background=background,
+                                  frames_dir=frames_dir)
+    duration_s = float(result.duration_s)
+    frames = video_frames(result.model, result.shapes, result.epg, fps=options["fps"], view=options["view"],
+                          size=options["size"], background=options["background"], msaa=msaa,
+                          duration_s=duration_s)
+    written: list = []
+    if frames_dir is not None:
+        Path(frames_dir).mkdir(exist_ok=True)
+        frames = _saving_frames(frames, frames_dir, written)
+    try:
+        return write_video(path, frames, fps=options["fps"], audio=result.audio, sample_rate=result.sample_rate,
+                           progress=progress, total_frames=video_frame_count(duration_s, options["fps"]))
+    except BaseException:
+        for png in written:  # no partial frame folder either
+            png.unlink(missing_ok=True)
+        raise

@@ -1,0 +1,309 @@
+"""MP4 output: H.264 + AAC streams probed with PyAV, durations, atomic writes, the render/still CLI."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from fractions import Fraction
+
+import av
+import numpy as np
+import pytest
+
+from conftest import REPO, run_cli
+from fixtures_render import stand_in_model
+from render.frames import video_frames
+from render.video import check_video_options, write_png, write_video
+from synth.errors import IntraoralError
+
+W, H = 96, 72
+
+
+def probe(path):
+    """Stream facts of an MP4: codec names, size, rate, frame count, durations (s)."""
+    with av.open(str(path)) as container:
+        video = [s for s in container.streams if s.type == "video"]
+        audio = [s for s in container.streams if s.type == "audio"]
+        facts = {"n_video": len(video), "n_audio": len(audio)}
+        v, a = video[0], audio[0]
+        facts.update(video_codec=v.codec_context.name, width=v.codec_context.width, height=v.codec_context.height,
+                     pix_fmt=v.codec_context.pix_fmt, fps=v.average_rate,
+                     video_s=float(v.duration * v.time_base), audio_codec=a.codec_context.name,
+                     sample_rate=a.codec_context.sample_rate, audio_s=float(a.duration * a.time_base))
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    facts["frames"] = frames
+    return facts
+
+
+def gradient_frames(n, w=W, h=H):
+    """Frames whose brightness ramps with the frame number (the encoder sees motion)."""
+    for k in range(n):
+        frame = np.zeros((h, w, 3), np.uint8)
+        frame[..., 0] = (k * 7) % 256
+        frame[:, : (k * 3) % w, 1] = 200
+        yield frame
+
+
+@pytest.mark.parametrize("fps, n_frames, audio_s, rate", [
+    (50, 60, 1.2, 22050), (25, 30, 1.5, 22050), (30, 45, None, None)],
+    ids=["50fps-audio-equal", "25fps-audio-longer", "30fps-silent"])
+def test_mp4_has_one_h264_and_one_aac_stream_of_equal_length(tmp_path, fps, n_frames, audio_s, rate):
+    out = tmp_path / "clip.mp4"
+    audio = None
+    if audio_s is not None:
+        t = np.arange(int(audio_s * rate)) / rate
+        audio = (0.3 * np.sin(2 * np.pi * 220 * t)).astype(np.float32)
+    count = write_video(out, gradient_frames(n_frames), fps=fps, audio=audio, sample_rate=rate)
+    assert count == n_frames
+    facts = probe(out)
+    assert facts["n_video"] == 1 and facts["n_audio"] == 1
+    assert facts["video_codec"] == "h264" and facts["pix_fmt"] == "yuv420p"
+    assert (facts["width"], facts["height"]) == (W, H)
+    assert facts["fps"] == Fraction(fps)
+    assert facts["audio_codec"] == "aac"
+    assert abs(len(facts["frames"]) - facts["video_s"] * fps) <= 1
+    assert len(facts["frames"]) == n_frames
+    assert abs(facts["audio_s"] - facts["video_s"]) <= 1.0 / fps
+    assert abs(facts["video_s"] - n_frames / fps) <= 1.0 / fps
+
+
+def test_audio_content_survives(tmp_path):
+    out = tmp_path / "tone.mp4"
+    rate = 22050
+    t = np.arange(rate) / rate
+    tone = (0.5 * np.sin(2 * np.pi * 440 * t)).astype(np.float32)
+    write_video(out, gradient_frames(50), fps=50, audio=tone, sample_rate=rate)
+    with av.open(str(out)) as container:
+        decoded = np.concatenate([f.to_ndarray().reshape(-1) for f in container.decode(audio=0)])
+    spectrum = np.abs(np.fft.rfft(decoded[2048:2048 + 8192]))
+    peak_hz = np.argmax(spectrum) * rate / 8192
+    assert abs(peak_hz - 440) < 10
+    assert 0.2 < np.abs(decoded).max() < 0.8
+
+
+def test_frames_are_streamed_not_collected(tmp_path):
+    """300 frames of 320x240 (69 MB together) go through with a few MB of Python memory at most."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        write_video(tmp_path / "stream.mp4", gradient_frames(300, w=320, h=240), fps=50)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 15e6, f"peak {peak / 1e6:.1f} MB: frames are being collected"
+    assert len(probe(tmp_path / "stream.mp4")["frames"]) == 300
+
+
+def test_failed_write_leaves_no_file(tmp_path):
+    out = tmp_path / "broken.mp4"
+
+    def failing():
+        yield from gradient_frames(20)
+        raise RuntimeError("renderer fell over")
+
+    with pytest.raises(RuntimeError, match="fell over"):
+        write_video(out, failing(), fps=50)
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []  # no temporary file either
+
+
+def test_interrupted_write_leaves_no_file(tmp_path):
+    out = tmp_path / "interrupted.mp4"
+
+    def interrupted():
+        yield from gradient_frames(10)
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_video(out, interrupted(), fps=50)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_inconsistent_frames_fail_cleanly(tmp_path):
+    out = tmp_path / "mixed.mp4"
+
+    def mixed():
+        yield np.zeros((H, W, 3), np.uint8)
+        yield np.zeros((H + 2, W, 3), np.uint8)
+
+    with pytest.raises(ValueError, match="frame"):
+        write_video(out, mixed(), fps=50)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_odd_size_and_bad_fps_are_refused(tmp_path):
+    out = tmp_path / "odd.mp4"
+    with pytest.raises(IntraoralError, match="even"):
+        write_video(out, gradient_frames(3, w=95), fps=50)
+    with pytest.raises(IntraoralError, match="fps"):
+        write_video(out, gradient_frames(3), fps=0)
+    with pytest.raises(IntraoralError, match="even"):
+        check_video_options(out, size="641x480")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_progress_output_when_not_a_terminal(tmp_path, capfd):
+    write_video(tmp_path / "quiet.mp4", gradient_frames(10), fps=50, progress=True, total_frames=10)
+    captured = capfd.readouterr()
+    assert captured.err == "" and captured.out == ""
+
+
+def test_rendered_video_of_the_stand_in_model(tmp_path):
+    from test_render import moving_shapes
+
+    model = stand_in_model()
+    shapes, epg = moving_shapes(model, n=50)  # 0.5 s
+    out = tmp_path / "tongue.mp4"
+    frames = video_frames(model, shapes, epg, fps=50, view="sagittal", size=(W, H))
+    assert write_video(out, frames, fps=50) == 25
+    facts = probe(out)
+    assert len(facts["frames"]) == 25
+    first, last = facts["frames"][0].astype(int), facts["frames"][-1].astype(int)
+    assert (np.abs(first - last).sum(axis=2) > 40).mean() > 0.01  # the jaw opened, the tongue moved
+
+
+def test_png_still(tmp_path):
+    import matplotlib.image as mpimg
+
+    picture = np.zeros((H, W, 3), np.uint8)
+    picture[10:20, 30:40] = (255, 128, 0)
+    write_png(tmp_path / "still.png", picture)
+    back = (mpimg.imread(str(tmp_path / "still.png"))[..., :3] * 255).round().astype(np.uint8)
+    assert np.array_equal(back, picture)
+
+
+# --------------------------------------------------------------------------------------------------
+# The command line (needs the real model and pipeline)
+
+
+def one_line_error(result, *fragments):
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+
+
+@pytest.fixture(scope="module")
+def trajectory_csv(tmp_path_factory):
+    """A 0.6 s trajectory file: jaw opening and closing, the tongue tip rising to the ridge."""
+    pytest.importorskip("synth.formats")
+    from synth.formats import write_trajectories
+    from synth.types import Trajectories
+
+    n = 60
+    times = np.arange(n) / 100.0
+    values = np.zeros((n, 6))
+    values[:, 0] = 0.6 * np.sin(np.pi * times / times[-1])          # JH
+    values[:, 3] = np.clip(np.linspace(-0.5, 1.5, n), -1, 1)        # TT up
+    path = tmp_path_factory.mktemp("traj") / "open.csv"
+    write_trajectories(Trajectories(times_s=times, values=values), path)
+    return path
+
+
+def _needs_pipeline():
+    for module in ("synth.model", "synth.collision", "synth.epg", "synth.pipeline", "synth.formats"):
+        pytest.importorskip(module)
+
+
+def test_cli_render_writes_h264_aac(tmp_path, trajectory_csv):
+    _needs_pipeline()
+    out = tmp_path / "render.mp4"
+    result = run_cli("render", str(trajectory_csv), "-o", str(out), "--size", "96x72", "--fps", "25", "-q")
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == ""
+    facts = probe(out)
+    assert facts["video_codec"] == "h264" and facts["audio_codec"] == "aac"
+    assert (facts["width"], facts["height"]) == (96, 72) and facts["fps"] == 25
+    assert abs(len(facts["frames"]) - 0.6 * 25) <= 1
+    assert abs(facts["audio_s"] - facts["video_s"]) <= 1 / 25
+    first, middle = facts["frames"][0].astype(int), facts["frames"][7].astype(int)
+    assert (np.abs(first - middle).sum(axis=2) > 40).mean() > 0.005
+
+
+def test_cli_render_with_audio_and_frames(tmp_path, trajectory_csv):
+    _needs_pipeline()
+    import soundfile
+
+    wav = tmp_path / "tone.wav"
+    rate = 16000
+    soundfile.write(str(wav), (0.2 * np.sin(np.arange(int(0.61 * rate)) * 0.1)).astype(np.float32), rate)
+    out, folder = tmp_path / "with_audio.mp4", tmp_path / "frames"
+    result = run_cli("render", str(trajectory_csv), "--audio", str(wav), "-o", str(out), "--size", "64x48",
+                     "--fps", "20", "--view", "palate", "--background", "white", "--no-msaa", "--frames",
+                     str(folder), "-q")
+    assert result.returncode == 0, result.stderr
+    facts = probe(out)
+    assert facts["sample_rate"] == rate
+    assert abs(facts["video_s"] - 0.61) <= 1 / 20 and abs(facts["audio_s"] - facts["video_s"]) <= 1 / 20
+    pngs = sorted(folder.glob("frame_*.png"))
+    assert len(pngs) == len(facts["frames"])
+    assert facts["frames"][0][0, 0].min() > 240  # white background
+
+
+@pytest.mark.parametrize("options, fragment", [
+    (["--view", "sideways"], "sideways"),
+    (["--size", "0x0"], "size"),
+    (["--size", "8000x8000"], "size"),
+    (["--size", "97x72"], "even"),
+    (["--fps", "-5"], "fps"),
+    (["--background", "no-such-colour"], "background"),
+], ids=["unknown-view", "zero-size", "huge-size", "odd-size", "negative-fps", "bad-colour"])
+def test_cli_render_bad_options(tmp_path, trajectory_csv, options, fragment):
+    out = tmp_path / "bad.mp4"
+    one_line_error(run_cli("render", str(trajectory_csv), "-o", str(out), *options), fragment)
+    assert not out.exists()
+
+
+def test_cli_render_unwritable_output(tmp_path, trajectory_csv):
+    out = tmp_path / "missing" / "x.mp4"
+    one_line_error(run_cli("render", str(trajectory_csv), "-o", str(out)), "does not exist")
+    assert not out.exists()
+
+
+def test_cli_render_missing_egl(tmp_path, trajectory_csv):
+    _needs_pipeline()
+    out = tmp_path / "x.mp4"
+    env = dict(os.environ, PYTHONPATH=str(REPO), INTRAORAL_EGL_LIBRARY="/nonexistent/libEGL.so.1")
+    result = subprocess.run([sys.executable, "-m", "cli", "render", str(trajectory_csv), "-o", str(out)],
+                            capture_output=True, text=True, env=env, timeout=300)
+    one_line_error(result, "EGL", "libegl1")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("view", ["sagittal", "three-quarter", "palate"])
+def test_cli_still_from_trajectories(tmp_path, trajectory_csv, view):
+    _needs_pipeline()
+    import matplotlib.image as mpimg
+
+    out = tmp_path / f"{view}.png"
+    result = run_cli("still", "--trajectories", str(trajectory_csv), "--at", "0.3", "-o", str(out),
+                     "--view", view, "--size", "95x71", "-q")
+    assert result.returncode == 0, result.stderr
+    image = mpimg.imread(str(out))
+    assert image.shape[:2] == (71, 95)  # odd sizes are fine for a picture
+    rgb = (image[..., :3] * 255).astype(int)
+    assert ((rgb[..., 0] > rgb[..., 1] + 50) & (rgb[..., 0] > rgb[..., 2] + 40)).sum() > 20  # tongue
+
+
+def test_cli_still_from_text(tmp_path):
+    _needs_pipeline()
+    pytest.importorskip("synth.frontend")
+    out = tmp_path / "sju.png"
+    result = run_cli("still", "Sju sjösjuka sjömän", "--at", "0.4", "-o", str(out), "--size", "80x60", "-q")
+    assert result.returncode == 0, result.stderr
+    assert out.stat().st_size > 500
+
+
+def test_cli_still_bad_input(tmp_path, trajectory_csv):
+    _needs_pipeline()
+    out = tmp_path / "x.png"
+    one_line_error(run_cli("still", "--trajectories", str(trajectory_csv), "--at", "9", "-o", str(out)), "--at")
+    one_line_error(run_cli("still", "--trajectories", str(trajectory_csv), "--at", "0.1", "-o", str(out),
+                           "--view", "upwards"), "upwards")
+    one_line_error(run_cli("still", "--at", "0.1", "-o", str(out)), "no input")
+    one_line_error(run_cli("still", "--trajectories", str(trajectory_csv), "--at", "0.1", "-o",
+                           str(tmp_path / "none" / "x.png")), "does not exist")
+    assert list(tmp_path.iterdir()) == []
