@@ -635,7 +635,7 @@ def _timeline_from_textgrid(grid: TextGrid, path) -> Timeline:
     if not phone_tier.intervals:
         raise IntraoralError(f"{located(path, phone_tier.line)}: tier {phone_tier.name!r} has no intervals: "
                              f"expected the phones")
-    phones = [_Span(phone_for_label(iv.text, located(path, iv.line)), iv.xmin, iv.xmax, iv.line)
+    phones = [_Span(phone_for_label(iv.text, located(path, iv.line, iv.column)), iv.xmin, iv.xmax, iv.line)
               for iv in phone_tier.intervals]
     if phones[0].start > 1e-9:
         phones.insert(0, _Span(PAUSE, 0.0, phones[0].start, phone_tier.line))

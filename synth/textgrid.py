@@ -34,6 +34,8 @@ class Interval:
     xmax: float
     text: str
     line: int
+    column: int | None = None
+    """1-based column where the label's string starts (None for intervals made in code)."""
 
 
 @dataclass
@@ -106,6 +108,9 @@ class _Reader:
 
     def line_of(self, offset: int) -> int:
         return bisect.bisect_right(self.line_starts, offset)
+
+    def column_of(self, offset: int) -> int:
+        return offset - self.line_starts[self.line_of(offset) - 1] + 1
 
     def _next_value(self, what: str, keys: tuple[str, ...]) -> _Token:
         self.last_key = None
@@ -217,7 +222,8 @@ def _parse_tier(reader: _Reader) -> Tier:
                 problem = "overlaps the previous interval" if start < previous_end else "leaves a gap after the previous interval"
                 raise IntraoralError(f"{reader.where(start_offset)}: tier {name!r} interval {number}: xmin {start:g} "
                                      f"{problem} (expected {previous_end:g})")
-            tier.intervals.append(Interval(start, end, label, reader.line_of(label_offset)))
+            tier.intervals.append(Interval(start, end, label, reader.line_of(label_offset),
+                                           reader.column_of(label_offset)))
             previous_end = end
         if tier.intervals and abs(previous_end - xmax) > 1e-6:
             raise IntraoralError(f"{located(reader.path, tier.intervals[-1].line)}: tier {name!r}: the last interval "

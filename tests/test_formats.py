@@ -70,6 +70,16 @@ def test_short_format_round_trip_and_utf8_bom(tmp_path):
     assert timeline_to_text(read_timeline(path), "textgrid-short") == short
 
 
+def test_utf16_big_endian_and_crlf_line_ends(tmp_path):
+    source = (DATA / "sju_sjosjuka.TextGrid").read_text(encoding="utf-8")
+    path = tmp_path / "be.TextGrid"
+    path.write_bytes(b"\xfe\xff" + source.replace("\n", "\r\n").encode("utf-16-be"))
+    assert read_timeline(path) == read_timeline(DATA / "sju_sjosjuka.TextGrid")
+    pho = tmp_path / "crlf.pho"
+    pho.write_bytes((DATA / "hej_pitch.pho").read_bytes().replace(b"\n", b"\r\n"))
+    assert read_timeline(pho) == read_timeline(DATA / "hej_pitch.pho")
+
+
 def _grid(*tiers: tuple[str, list[tuple[float, float, str]]]) -> str:
     end = tiers[0][1][-1][1]
     lines = ['File type = "ooTextFile"', 'Object class = "TextGrid"', "", "0", str(end), "<exists>", str(len(tiers))]
@@ -282,3 +292,12 @@ def test_cli_convert_trajectories_csv_npz_csv(tmp_path):
     done = run_cli("convert", str(npz), "-o", str(second), "--quiet")
     assert done.returncode == 0 and done.stderr == ""
     assert second.read_bytes() == first.read_bytes()
+
+
+def test_cli_convert_to_short_textgrid(tmp_path):
+    out = tmp_path / "short.TextGrid"
+    done = run_cli("convert", str(DATA / "sju_sjosjuka.json"), "-o", str(out), "--format", "textgrid-short")
+    assert done.returncode == 0, done.stderr
+    text = out.read_text(encoding="utf-8")
+    assert "intervals [" not in text and text.splitlines()[3:6] == ["0", "1.125", "<exists>"]
+    assert read_timeline(out) == read_timeline(DATA / "sju_sjosjuka.TextGrid")
