@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import re
 import threading
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +34,7 @@ _EVENT_LIST_TERMINATED = 0
 _EVENT_WORD = 1
 _EVENT_PHONEME = 7
 _STRESS = {"'": 1, ",": 2}
+_MARKER = re.compile(r"\(\w*\)|[;|]+")  # language switches "(en)" and joiners: not phones
 _VOICE = b"sv"
 
 
@@ -141,10 +144,17 @@ def _get_engine() -> _Engine:
     return _engine
 
 
-def phone_for_espeak(name: str, word: str = "") -> tuple[str, int]:
-    """(phone-set symbol or ``_``, stress 0/1/2) for an espeak-ng Swedish phoneme mnemonic like ``'u-``."""
+def phone_for_espeak(name: str, word: str = "") -> tuple[str, int] | None:
+    """(phone-set symbol or ``_``, stress 0/1/2) for an espeak-ng Swedish phoneme mnemonic like ``'u-``.
+
+    ``None`` for markers that are not phones (language switches such as ``(en)``, ``;``). A
+    mnemonic not in the table falls back to its longest known prefix (``aI`` -> ``a``); with none,
+    IntraoralError naming it.
+    """
     from synth.formats import phone_for_label, symbol_map
 
+    if _MARKER.fullmatch(name):
+        return None
     stress = 0
     core = name
     while core and core[0] in _STRESS:
@@ -154,13 +164,16 @@ def phone_for_espeak(name: str, word: str = "") -> tuple[str, int]:
     if not core:
         return PAUSE, 0
     table = symbol_map().espeak
-    for candidate in (core, core.rstrip(":;.-")):
+    for candidate in (core, core.rstrip(":;.-/#")):
         if candidate in table:
             return table[candidate], stress
     try:
         return phone_for_label(core), stress
     except IntraoralError:
         pass
+    for size in range(len(core) - 1, 0, -1):
+        if core[:size] in table:
+            return table[core[:size]], stress
     in_word = f" in the word {word!r}" if word else ""
     raise IntraoralError(f"espeak phoneme {name!r}{in_word} has no counterpart in the phone set: "
                          f"add it to the espeak column of rules/symbols.tsv")
@@ -208,8 +221,16 @@ def _timeline_from_events(text: str, events, n_samples: int, rate: int) -> Timel
             current_word = len(words) - 1
         elif kind == _EVENT_PHONEME:
             position = sample if 0 <= sample <= n_samples else round(audio_ms * rate / 1000)
-            phone, stress = phone_for_espeak(name.decode("utf-8", "replace"),
-                                             words[current_word] if current_word is not None else "")
+            word = words[current_word] if current_word is not None else ""
+            mnemonic = name.decode("utf-8", "replace")
+            try:
+                mapped = phone_for_espeak(mnemonic, word)
+            except IntraoralError as exc:
+                warnings.warn(f"{exc}; merged into the previous phone", stacklevel=3)
+                mapped = None
+            if mapped is None:  # not a phone: the previous phone lasts until the next one
+                continue
+            phone, stress = mapped
             marks.append((min(max(position, 0), n_samples), phone, stress,
                           None if phone == PAUSE else current_word))
     # contiguous phones: each ends where the next starts; silence before the first is a pause

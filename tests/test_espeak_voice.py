@@ -118,3 +118,14 @@ def test_missing_library_is_one_clear_line():
 def test_empty_text():
     with pytest.raises(IntraoralError, match="no text given"):
         espeak_voice("   ")
+
+
+def test_loan_words_and_language_switches(recwarn):
+    """espeak switches to English for 'this' ('(en)' ... '(sv)'); the markers are not phones."""
+    assert phone_for_espeak("(en)") is None and phone_for_espeak(";") is None
+    assert phone_for_espeak("D") == ("d", 0) and phone_for_espeak("'aI") == ("a", 1)
+    samples, rate, timeline = espeak_voice("Hello world, this is jazz.")
+    assert abs(timeline.duration_s - samples.shape[0] / rate) <= 0.020
+    assert [w.text for w in timeline.words] == ["Hello", "world", "this", "is", "jazz"]
+    assert all(p.phone == PAUSE or is_phone(p.phone) for p in timeline.phones)
+    assert not [w for w in recwarn if "espeak phoneme" in str(w.message)]
