@@ -251,13 +251,15 @@ def _timeline_from_events(text: str, events, n_samples: int, rate: int) -> Timel
         if n_samples > begin:
             phones.append((begin, n_samples, PAUSE, 0, None))
 
-    used = sorted({p[4] for p in phones if p[4] is not None})
-    renumber = {old: new for new, old in enumerate(used)}
+    members_of: dict[int, list[int]] = {}
+    for k, p in enumerate(phones):
+        if p[4] is not None:
+            members_of.setdefault(p[4], []).append(k)
+    renumber = {old: new for new, old in enumerate(sorted(members_of))}
     timed_words = []
     timed_syllables: list[TimedSyllable] = []
     syllable_of: dict[int, int] = {}
-    for old in used:
-        members = [k for k, p in enumerate(phones) if p[4] == old]
+    for old, members in sorted(members_of.items()):
         w = renumber[old]
         timed_words.append(TimedWord(words[old], phones[members[0]][0] / rate, phones[members[-1]][1] / rate))
         numbers = syllabify([phones[k][2] for k in members])

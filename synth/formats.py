@@ -15,6 +15,7 @@ goes through :mod:`synth.atomic`, so a failure leaves no file.
 
 from __future__ import annotations
 
+import bisect
 import csv
 import io
 import json
@@ -192,15 +193,14 @@ def _legal_onset(cluster: list[str]) -> bool:
         return False
     if len(cluster) == 1:
         return True
-    manners = [features(p).manner for p in cluster]
-    plain = [p for p in cluster]
     if len(cluster) == 2:
-        first, second = plain
+        first, second = cluster
         if first == "s" and second in ("p", "t", "k", "m", "n", "l", "v", "j"):
             return True
-        return manners[0] in ("stop", "fricative") and first not in ("h", "ɧ", "ɕ", "s") and second in ("r", "l", "j")
+        return (features(first).manner in ("stop", "fricative") and first not in ("h", "ɧ", "ɕ", "s")
+                and second in ("r", "l", "j"))
     if len(cluster) == 3:
-        return plain[0] == "s" and plain[1] in ("p", "t", "k") and plain[2] in ("r", "l", "j")
+        return cluster[0] == "s" and cluster[1] in ("p", "t", "k") and cluster[2] in ("r", "l", "j")
     return False
 
 
@@ -225,18 +225,18 @@ def _assemble(path, phones: list[_Span], words: list[_Span] | None, syllables: l
     for w in words:
         timed_words.append(TimedWord(text=w.label, start=w.start, end=w.end, accent=w.extra.get("accent")))
 
-    def containing(spans: list[_Span], t: float) -> int | None:
-        for index, span in enumerate(spans):
-            if span.start <= t <= span.end:
-                return index
-        return None
+    def containing(spans: list[_Span], starts: list[float], t: float) -> int | None:
+        index = bisect.bisect_right(starts, t) - 1  # spans are in time order, without overlaps
+        return index if index >= 0 and t <= spans[index].end else None
+
+    word_starts = [w.start for w in words]
 
     word_of_phone: list[int | None] = []
     for span in phones:
         if span.label == PAUSE:
             word_of_phone.append(None)
             continue
-        index = containing(words, span.mid)
+        index = containing(words, word_starts, span.mid)
         if index is None:
             raise IntraoralError(f"{located(path, span.line)}: phone {span.label!r} ({span.start:g}-{span.end:g} s) "
                                  f"of tier {phone_tier!r} lies in no word of tier {word_tier!r}")
@@ -246,26 +246,28 @@ def _assemble(path, phones: list[_Span], words: list[_Span] | None, syllables: l
     syllable_of_phone: list[int | None] = [None] * len(phones)
     if syllables is not None:
         for span in syllables:
-            index = containing(words, span.mid)
+            index = containing(words, word_starts, span.mid)
             if index is None:
                 raise IntraoralError(f"{located(path, span.line)}: syllable {span.label!r} ({span.start:g}-{span.end:g} s) "
                                      f"of tier {syllable_tier!r} lies in no word of tier {word_tier!r}")
             timed_syllables.append(TimedSyllable(span.start, span.end, index, span.extra.get("stress", 0)))
             if span.extra.get("accent") is not None:
                 timed_words[index].accent = span.extra["accent"]
+        syllable_starts = [sp.start for sp in syllables]
         for k, span in enumerate(phones):
             if span.label == PAUSE:
                 continue
-            index = containing(syllables, span.mid)
+            index = containing(syllables, syllable_starts, span.mid)
             if index is None:
                 raise IntraoralError(f"{located(path, span.line)}: phone {span.label!r} ({span.start:g}-{span.end:g} s) "
                                      f"lies in no syllable of tier {syllable_tier!r}")
             syllable_of_phone[k] = index
     else:
-        for w in range(len(words)):
-            members = [k for k, wk in enumerate(word_of_phone) if wk == w]
-            if not members:
-                continue
+        members_of: dict[int, list[int]] = {}
+        for k, w in enumerate(word_of_phone):
+            if w is not None:
+                members_of.setdefault(w, []).append(k)
+        for w, members in sorted(members_of.items()):
             numbers = syllabify([phones[k].label for k in members])
             base = len(timed_syllables)
             for n in range(max(numbers) + 1):
@@ -513,10 +515,8 @@ def _timeline_from_json_data(data, text: str, path) -> Timeline:
             syllables = [TimedSyllable(spans[groups[n][0]].start, spans[groups[n][-1]].end, links[groups[n][0]][0], 0)
                          for n in sorted(groups)]
             links = [(w, remap.get(s) if s is not None else None) for w, s in links]
-        else:
-            syllable_spans = None
-            phones_tl = _assemble(path, spans, words, syllable_spans)
-            return _with_gaps_filled(phones_tl)
+        else:  # no syllable information at all: syllabify each word
+            return _with_gaps_filled(_assemble(path, spans, words, None))
 
     phones = []
     for span, (word, syllable) in zip(spans, links):
@@ -692,9 +692,10 @@ def _check_timeline(timeline: Timeline) -> None:
         previous_end = p.end
 
 
-def _syllable_label(timeline: Timeline, index: int, accent_carriers: dict[int, int]) -> str:
+def _syllable_label(timeline: Timeline, index: int, accent_carriers: dict[int, int],
+                    phones_of: dict[int, list[str]]) -> str:
     """Phones of the syllable after its marks: ``¹``/``²`` word accent, ``ˈ``/``ˌ`` stress 1/2."""
-    phones = "".join(p.phone for p in timeline.phones if p.syllable == index)
+    phones = "".join(phones_of.get(index, ()))
     mark = {1: "ˈ", 2: "ˌ"}.get(timeline.syllables[index].stress, "")
     accent = {1: "¹", 2: "²"}.get(accent_carriers.get(index), "")
     return accent + mark + phones
@@ -703,11 +704,12 @@ def _syllable_label(timeline: Timeline, index: int, accent_carriers: dict[int, i
 def _accent_carriers(timeline: Timeline) -> dict[int, int]:
     """Syllable index -> word accent, for each accented word's first primary-stressed (else first) syllable."""
     carriers: dict[int, int] = {}
+    syllables_of: dict[int, list[int]] = {}
+    for k, s in enumerate(timeline.syllables):
+        syllables_of.setdefault(s.word, []).append(k)
     for w, word in enumerate(timeline.words):
-        if word.accent is None:
-            continue
-        members = [k for k, s in enumerate(timeline.syllables) if s.word == w]
-        if members:
+        members = syllables_of.get(w)
+        if word.accent is not None and members:
             stressed = [k for k in members if timeline.syllables[k].stress == 1]
             carriers[(stressed or members)[0]] = word.accent
     return carriers
@@ -742,8 +744,12 @@ def timeline_to_textgrid(timeline: Timeline) -> TextGrid:
         tiers.append(_covering_tier("words", xmin, xmax, [(w.start, w.end, w.text) for w in timeline.words]))
     if timeline.syllables and timeline.words:
         carriers = _accent_carriers(timeline)
+        phones_of: dict[int, list[str]] = {}
+        for p in timeline.phones:
+            if p.syllable is not None:
+                phones_of.setdefault(p.syllable, []).append(p.phone)
         tiers.append(_covering_tier("syllables", xmin, xmax,
-                                    [(s.start, s.end, _syllable_label(timeline, k, carriers))
+                                    [(s.start, s.end, _syllable_label(timeline, k, carriers, phones_of))
                                      for k, s in enumerate(timeline.syllables)]))
     phones = Tier("IntervalTier", "phones", xmin, xmax, 0,
                   [Interval(p.start, p.end, "" if p.phone == PAUSE else p.phone, 0) for p in timeline.phones])
