@@ -126,3 +126,9 @@ def project_lexicon() -> dict[str, Entry]:
                 raise IntraoralError(f"{entry.where}:1: word {word!r} is already listed at {merged[word].where}")
             merged[word] = entry
     return merged
+
+
+@lru_cache(maxsize=1)
+def letter_names() -> dict[str, Entry]:
+    """How letters are spoken by name (``lexicon/letters.txt``, same format): ``s -> ˈɛsː``."""
+    return load_lexicon(lexicon_file("letters.txt"))

@@ -25,7 +25,7 @@ import lexicon as lexicon_package
 from synth import phoneset
 from synth.errors import IntraoralError
 from synth.espeak_phonemes import phonemize_words
-from synth.normalise import LETTER_NAMES, normalise
+from synth.normalise import normalise
 from synth.syllabify import enforce_quantity, format_word, from_espeak, repair_rules
 from synth.types import Syllable, Utterance, Word
 
@@ -59,18 +59,15 @@ def _espeak_analysis(words: set[str]) -> None:
 
 
 def _spelt(word: str) -> tuple[list[Syllable], int | None]:
-    """A word espeak-ng gives no vowel for: its letters' names, as one word of stressed syllables."""
-    names = [LETTER_NAMES.get(c) for c in word if c in LETTER_NAMES]
-    if not names:
-        raise IntraoralError(f"word {word!r}: cannot find a pronunciation")
-    lex = lexicon_package.project_lexicon()
+    """A word spoken letter by letter, as one word: each letter's name (``lexicon/letters.txt``), the
+    last with the primary stress and the others with secondary stress (SVT -> ˌɛsː.ˌveː.ˈteː)."""
+    names = lexicon_package.letter_names()
     syllables: list[Syllable] = []
-    for name in names:
-        entry = lex.get(name)
+    for letter in word:
+        entry = names.get(letter)
         if entry is None:
-            raise IntraoralError(f"word {word!r}: no lexicon entry for the letter name {name!r}")
+            raise IntraoralError(f"word {word!r}: no name for the letter {letter!r} (lexicon/letters.txt)")
         syllables.extend(entry.fresh_syllables())
-    # last letter carries the primary stress, earlier ones secondary (S V T -> ˌɛsː.ˌveː.ˈteː)
     stressed = [s for s in syllables if s.stress]
     for s in stressed:
         s.stress = 2
@@ -100,16 +97,20 @@ def analyse(text: str, *, user_lexicons: Iterable[str | os.PathLike] = ()) -> Ut
     if not phrases:
         what = "is empty" if not text.strip() else "has only punctuation or symbols"
         raise IntraoralError(f"the text {what}: there are no words to speak")
-    oov = {w for phrase in phrases for w, _ in phrase if w not in user and w not in project}
+    oov = {t.text for phrase in phrases for t in phrase
+           if not t.letter and t.text not in user and t.text not in project}
     _espeak_analysis(oov)
 
     words: list[Word] = []
     ranges: list[tuple[int, int]] = []
     for phrase in phrases:
         first = len(words)
-        for spelling, span in phrase:
-            entry = user.get(spelling)
-            if entry is not None:
+        for token in phrase:
+            spelling, span = token.text, token.span
+            entry = lexicon_package.letter_names().get(spelling) if token.letter else user.get(spelling)
+            if token.letter:
+                syllables, accent, source = entry.fresh_syllables(), entry.accent, "rules"
+            elif entry is not None:
                 syllables, accent, source = entry.fresh_syllables(), entry.accent, "user"
             else:
                 entry = project.get(spelling)

@@ -23,13 +23,24 @@ from __future__ import annotations
 import re
 import unicodedata
 from functools import lru_cache
-from typing import Callable
+from typing import Callable, NamedTuple
 
 from rules import read_rule_text, rule_file
 from synth.errors import IntraoralError
 
-Phrase = list[tuple[str, tuple[int, int]]]
-"""A phrase: (spoken word, [start, end) character span in the input) in order."""
+
+
+class Token(NamedTuple):
+    """One spoken word: its text (lower case), its [start, end) character span in the input, and
+    whether it is a letter to be spoken by its name (``SVT`` -> s, v, t; see ``lexicon/letters.txt``)."""
+
+    text: str
+    span: tuple[int, int]
+    letter: bool = False
+
+
+Phrase = list[Token]
+"""A phrase: its spoken words in order."""
 
 UNITS = ["noll", "ett", "två", "tre", "fyra", "fem", "sex", "sju", "åtta", "nio", "tio", "elva", "tolv",
          "tretton", "fjorton", "femton", "sexton", "sjutton", "arton", "nitton"]
@@ -38,12 +49,9 @@ TENS = {20: "tjugo", 30: "trettio", 40: "fyrtio", 50: "femtio", 60: "sextio", 70
 ORDINAL_UNITS = ["nollte", "första", "andra", "tredje", "fjärde", "femte", "sjätte", "sjunde", "åttonde",
                  "nionde", "tionde", "elfte", "tolfte", "trettonde", "fjortonde", "femtonde", "sextonde",
                  "sjuttonde", "artonde", "nittonde"]
-LETTER_NAMES = {"a": "a", "b": "be", "c": "se", "d": "de", "e": "e", "f": "eff", "g": "ge", "h": "hå",
-                "i": "i", "j": "ji", "k": "kå", "l": "ell", "m": "em", "n": "en", "o": "o", "p": "pe",
-                "q": "ku", "r": "ärr", "s": "ess", "t": "te", "u": "u", "v": "ve", "w": "dubbelve",
-                "x": "eks", "y": "y", "z": "säta", "å": "å", "ä": "ä", "ö": "ö"}
 SYMBOL_WORDS = {"%": ["procent"], "&": ["och"], "+": ["plus"], "=": ["lika", "med"], "§": ["paragraf"],
                 "@": ["snabel", "a"], "$": ["dollar"], "€": ["euro"], "£": ["pund"], "°": ["grader"]}
+SPELLABLE = set("abcdefghijklmnopqrstuvwxyzåäöéü")
 BREAK_CHARS = ".,;:!?…()[]{}–—"
 SEPARATOR_CHARS = "\"'«»“”„‘’‚‹›*/\\_~^|<>`´#"
 
@@ -206,26 +214,27 @@ def normalise(text: str, *, known: Callable[[str], bool] | None = None) -> list[
                     raise unreadable(text, pos + k)
             word = unicodedata.normalize("NFC", piece)
             lower = word.lower()
-            if 2 <= len(word) <= 3 and word.isupper() and not (known and known(lower)):
-                current.extend((LETTER_NAMES.get(c, c), span) for c in lower)
+            if (2 <= len(word) <= 3 and word.isupper() and all(c in SPELLABLE for c in lower)
+                    and not (known and known(lower))):
+                current.extend(Token(c, span, True) for c in lower)
             else:
-                current.append((lower, span))
+                current.append(Token(lower, span))
         elif kind == "abbr":
-            current.extend((w, span) for w in abbrevs[piece.lower()])
+            current.extend(Token(w, span) for w in abbrevs[piece.lower()])
         elif kind == "number":
-            current.extend((w, span) for w in read_number(piece))
+            current.extend(Token(w, span) for w in read_number(piece))
         elif kind == "time":
             hours, minutes = piece.split(":")
             words = cardinal(int(hours))
             if minutes != "00":
                 words += (digits(minutes) if minutes.startswith("0") else cardinal(int(minutes)))
-            current.extend((w, span) for w in words)
+            current.extend(Token(w, span) for w in words)
         elif kind == "ordinal":
-            current.extend((w, span) for w in ordinal(int(piece.split(":")[0])))
+            current.extend(Token(w, span) for w in ordinal(int(piece.split(":")[0])))
         elif kind == "minus":
-            current.append(("minus", span))
+            current.append(Token("minus", span))
         elif kind == "symbol":
-            current.extend((w, span) for w in SYMBOL_WORDS[piece])
+            current.extend(Token(w, span) for w in SYMBOL_WORDS[piece])
         elif kind == "brk":
             if current:
                 phrases.append(current)

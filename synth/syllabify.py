@@ -438,11 +438,14 @@ def _restore_rt(word: str, phones: list[str], stresses: list[int]) -> None:
         stresses.insert(j, 0)
 
 
-def retroflex_fusion(phones: list[str], stresses: list[int] | None = None) -> None:
-    """r + t d n s l -> ʈ ɖ ɳ ʂ ɭ inside a phone list, then spread to following dentals (in place)."""
+def retroflex_fusion(phones: list[str], stresses: list[int] | None = None) -> list[int]:
+    """r + t d n s l -> ʈ ɖ ɳ ʂ ɭ inside a phone list, then spread to following dentals (in place).
+
+    Returns the indices (after the change) of the retroflexes made by fusion with an r."""
     fusion = repair_rules()["retroflex"]
     spread = repair_rules()["spread"]
     retroflexes = {v[0] for v in fusion.values()}
+    fused: list[int] = []
     i = 0
     while i + 1 < len(phones):
         if phones[i] in ("r", "rː"):
@@ -454,6 +457,7 @@ def retroflex_fusion(phones: list[str], stresses: list[int] | None = None) -> No
                 del phones[i]
                 if stresses is not None:
                     del stresses[i]
+                fused.append(i)
                 continue
         i += 1
     for i in range(1, len(phones)):
@@ -461,6 +465,7 @@ def retroflex_fusion(phones: list[str], stresses: list[int] | None = None) -> No
             new = spread.get((phoneset.base_symbol(phones[i]),))
             if new:
                 phones[i] = phoneset.lengthen(new[0]) if is_long(phones[i]) else new[0]
+    return fused
 
 
 def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int | None, bool]:
@@ -472,9 +477,20 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
     _merge_doubles(phones, stresses)
     if not any(is_vowel(p) for p in phones):
         return [], None, switched
+    rules = repair_rules()
+    for (letters, phone), replacement in rules["spelling-initial"].items():
+        if word.startswith(letters) and phones[0] == phone:
+            phones[0] = replacement[0]
     _restore_rt(word, phones, stresses)
     _lower_before_r(phones)
-    retroflex_fusion(phones, stresses)
+    fused = retroflex_fusion(phones, stresses)
+    long_before = rules["long-before-retroflex"]
+    for i in fused:
+        v = i - 1
+        if v >= 0 and stresses[v] and (phones[i],) in long_before and not is_long(phones[v]):
+            longer = rules["lengthen"].get((phones[v],))
+            if longer:
+                phones[v] = longer[0]
     # one primary stress: later primaries become secondary; none at all -> first syllable
     seen = False
     for i, s in enumerate(stresses):
@@ -498,6 +514,12 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
                 syllable.stress = 2  # a closed long syllable keeps its length: a compound part (-het, -lek)
             else:
                 syllable.phones[v] = shorten[(syllable.phones[v],)][0]
+    last = syllables[-1]
+    final = rules["unstressed-final"]
+    if not last.stress:
+        v = vowel_index(last)
+        if (last.phones[v],) in final:
+            last.phones[v] = final[(last.phones[v],)][0]
     enforce_quantity(syllables)
     accent = choose_accent(word, syllables)
     return syllables, accent, switched

@@ -1,0 +1,75 @@
+"""The front end against a hand-checked list of Swedish words (tests/data/sv_words.tsv).
+
+Each word is analysed on its own; its pronunciation (phones, syllables, stress, accent) must equal
+the expected word notation. The test prints every miss and asserts at least 95% right over the list.
+It also prints (and checks a floor for) the accuracy of espeak-ng plus the repair rules alone, with
+the lexicon bypassed, so the rules are measured and not hidden behind the lexicon.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from synth.frontend import analyse
+from synth.syllabify import format_word, from_espeak, parse_notation
+from synth.espeak_phonemes import phonemize_words
+
+DATA = Path(__file__).parent / "data" / "sv_words.tsv"
+
+
+def load_cases() -> list[tuple[str, str]]:
+    cases = []
+    for raw in DATA.read_text(encoding="utf-8").splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if line:
+            word, expected = line.split("\t")
+            cases.append((word, expected.strip()))
+    return cases
+
+
+CASES = load_cases()
+
+
+def test_list_is_large_and_well_formed():
+    assert len(CASES) >= 150
+    words = [w for w, _ in CASES]
+    assert len(set(words)) == len(words), "a word is listed twice"
+    for word, expected in CASES:
+        syllables, accent = parse_notation(expected)  # raises on a phone outside the set
+        assert format_word(syllables, accent) == expected.replace(" ", "")
+
+
+def _accuracy(got: dict[str, str]) -> tuple[float, list[str]]:
+    misses = [f"{w}: expected {e}, got {got[w]}" for w, e in CASES if got[w] != e]
+    return 1 - len(misses) / len(CASES), misses
+
+
+def test_front_end_gets_at_least_95_percent_right(capsys):
+    got = {}
+    for word, _ in CASES:
+        u = analyse(word)
+        assert len(u.words) == 1, word
+        got[word] = format_word(u.words[0].syllables, u.words[0].accent)
+    accuracy, misses = _accuracy(got)
+    with capsys.disabled():
+        print(f"\nfront end: {accuracy:.1%} of {len(CASES)} words right; misses:")
+        for m in misses:
+            print("  " + m)
+    assert accuracy >= 0.95
+
+
+def test_rules_alone_without_the_lexicon(capsys):
+    """espeak-ng + repair rules only. Reported; the floor only guards against the rules breaking."""
+    tokens = phonemize_words(w for w, _ in CASES)
+    got = {}
+    for word, _ in CASES:
+        syllables, accent, _ = from_espeak(word, tokens[word])
+        got[word] = format_word(syllables, accent)
+    accuracy, misses = _accuracy(got)
+    with capsys.disabled():
+        print(f"\nespeak-ng + repair rules alone (no lexicon): {accuracy:.1%} of {len(CASES)} words right; misses:")
+        for m in misses:
+            print("  " + m)
+    assert accuracy >= 0.40
