@@ -102,7 +102,151 @@ def emit(args, text: str) -> None:
 
 
 def register_timing(sub, parent) -> None:
-    return None
+    def rate_and_rules(p):
+        p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast)")
+        p.add_argument("--rules", metavar="DIR", help="folder with alternative durations.rules, targets.rules "
+                       "or lags.rules (each file found there replaces the shipped one; env INTRAORAL_RULES)")
+
+    p = sub.add_parser("timeline", parents=[parent], help="Swedish text -> timed phones, syllables and words")
+    add_text_arguments(p)
+    p.add_argument("--format", choices=("json", "textgrid", "textgrid-short", "pho"), default="json")
+    p.add_argument("-o", "--output", metavar="FILE", help="write to FILE instead of standard output")
+    rate_and_rules(p)
+    p.set_defaults(run=run_timeline)
+
+    p = sub.add_parser("trajectories", parents=[parent],
+                       help="text or a timing file -> articulatory trajectories JH TB TD TT TA TW at 100 Hz")
+    add_text_arguments(p, required=False)
+    p.add_argument("--timing", metavar="FILE", help="phone timing (.json, .TextGrid, .pho) instead of text")
+    p.add_argument("-o", "--output", metavar="FILE", help="FILE.csv, .json or .npz (default: CSV on standard output)")
+    rate_and_rules(p)
+    p.set_defaults(run=run_trajectories)
+
+    p = sub.add_parser("plot", parents=[parent], help="plot trajectories, one panel per parameter (PNG)")
+    add_text_arguments(p, required=False)
+    p.add_argument("--trajectories", metavar="FILE", help="trajectories (.csv, .json, .npz) instead of text")
+    p.add_argument("--timing", metavar="FILE",
+                   help="phone timing to label the time axis (a .csv trajectory file carries none)")
+    p.add_argument("-o", "--output", metavar="FILE.png", required=True)
+    rate_and_rules(p)
+    p.set_defaults(run=run_plot)
+
+    p = sub.add_parser("rules", parents=[parent], help="check the timing and trajectory rule files")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files to check")
+    p.set_defaults(run=run_rules)
+
+
+def use_rules_folder(args) -> None:
+    """Point the rule loader at ``--rules DIR`` (via INTRAORAL_RULES) when given."""
+    folder = getattr(args, "rules", None)
+    if folder:
+        import os
+
+        if not Path(folder).is_dir():
+            raise IntraoralError(f"{folder}: --rules expects a folder of rule files")
+        os.environ["INTRAORAL_RULES"] = str(folder)
+
+
+def timeline_from_args(args):
+    """The Timeline from ``--timing FILE`` or from the text through the front end and duration rules."""
+    from synth.timing import build_timeline, check_rate
+
+    check_rate(args.rate)
+    timing = getattr(args, "timing", None)
+    text_given = args.text is not None or args.text_file is not None
+    if timing is not None:
+        if text_given:
+            raise IntraoralError("give either TEXT or --timing FILE, not both")
+        from synth.formats import read_timeline
+
+        return read_timeline(timing)
+    text = read_text_argument(args)
+    if text is None:
+        raise IntraoralError("no input: pass TEXT, --text-file FILE or --timing FILE")
+    from synth.frontend import analyse
+
+    return build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
+
+
+def trajectories_with_warnings(timeline):
+    """Build trajectories, printing each clamping warning as one line on stderr."""
+    import warnings
+
+    from synth.trajectory import build_trajectories
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        traj = build_trajectories(timeline)
+    for w in caught:
+        print(f"intraoral: warning: {w.message}", file=sys.stderr)
+    return traj
+
+
+def run_timeline(args) -> int:
+    from synth.formats import timeline_to_text
+
+    use_rules_folder(args)
+    timeline = timeline_from_args(args)
+    emit(args, timeline_to_text(timeline, args.format))
+    return 0
+
+
+def run_trajectories(args) -> int:
+    from synth.formats import trajectories_to_csv, write_trajectories
+
+    use_rules_folder(args)
+    if args.output:
+        from synth.atomic import check_writable
+
+        check_writable(args.output)
+    traj = trajectories_with_warnings(timeline_from_args(args))
+    if args.output:
+        write_trajectories(traj, args.output)
+        info(args, f"wrote {traj.n_frames} frames ({traj.times_s[-1]:.2f} s) to {args.output}")
+    else:
+        sys.stdout.write(trajectories_to_csv(traj))
+    return 0
+
+
+def run_plot(args) -> int:
+    from render.plot import plot_trajectories
+    from synth.atomic import check_writable
+
+    use_rules_folder(args)
+    check_writable(args.output)
+    timeline = None
+    if args.trajectories is not None:
+        if args.text is not None or args.text_file is not None:
+            raise IntraoralError("give either TEXT or --trajectories FILE, not both")
+        from synth.formats import read_timeline, read_trajectories
+
+        traj = read_trajectories(args.trajectories)
+        if args.timing is not None:
+            timeline = read_timeline(args.timing)
+        title = Path(args.trajectories).name
+    else:
+        timeline = timeline_from_args(args)
+        traj = trajectories_with_warnings(timeline)
+        title = read_text_argument(args) if args.timing is None else Path(args.timing).name
+    plot_trajectories(traj, args.output, timeline=timeline, title=title)
+    info(args, f"wrote {args.output}")
+    return 0
+
+
+def run_rules(args) -> int:
+    from rules.loader import check_rules, load_duration_rules, load_lag_rules, load_target_rules
+
+    use_rules_folder(args)
+    paths = check_rules()
+    targets, lags, durations = load_target_rules(), load_lag_rules(), load_duration_rules()
+    counts = {"durations.rules": f"{len(durations.inherent)} inherent, {len(durations.factors)} factor rules, "
+                                 f"{len(durations.pauses_ms)} pauses",
+              "targets.rules": f"{len(targets.blocks)} phone blocks, "
+                               f"{sum(len(b.targets) for b in targets.blocks)} parameter targets",
+              "lags.rules": f"{len(lags.lags)} lag, {len(lags.reaches)} reach rules"}
+    for path in paths:
+        print(f"{path}: ok ({counts[path.name]})")
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------

@@ -1,0 +1,122 @@
+"""Trajectory plots: one panel per parameter over a time axis labelled with phones and boundaries
+(like Fig. 13 of Engwall 2003). Matplotlib with the Agg backend: no display needed."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from synth.atomic import atomic_output
+from synth.errors import IntraoralError
+from synth.phoneset import PAUSE
+from synth.types import PARAMETERS, Timeline, Trajectories
+
+PARAMETER_LABELS = {
+    "JH": "jaw opening",
+    "TB": "tongue body",
+    "TD": "tongue dorsum",
+    "TT": "tongue tip",
+    "TA": "tip advance",
+    "TW": "tongue width",
+}
+
+
+def plot_trajectories(traj: Trajectories, path: str | os.PathLike, *, timeline: Timeline | None = None,
+                      title: str | None = None, width_in: float | None = None, dpi: int = 110) -> list[str]:
+    """Write a PNG (or any matplotlib format by extension) of ``traj`` to ``path`` atomically.
+
+    Six stacked panels (JH TB TD TT TA TW, activation -1..1) share a time axis in seconds. With a
+    timeline (``timeline`` or ``traj.timeline``) the phones are written between dotted boundary lines
+    and words above them (solid lines at word edges); the targets from the provenance are marked
+    (filled: onset, open: offset). ``width_in`` defaults to grow with the duration.
+    Returns the phone and word labels written above the panels, in time order (phones first).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    times = np.asarray(traj.times_s, dtype=float)
+    values = np.asarray(traj.values, dtype=float)
+    if times.ndim != 1 or values.shape != (times.shape[0], len(PARAMETERS)) or times.shape[0] == 0:
+        raise IntraoralError(f"trajectories to plot: expected times (n,) and values (n, 6), found "
+                             f"{times.shape} and {values.shape}")
+    timeline = timeline if timeline is not None else traj.timeline
+    duration = float(times[-1] - times[0]) if times.shape[0] > 1 else 1.0
+    if width_in is None:
+        width_in = float(np.clip(4.0 + 9.0 * duration, 8.0, 30.0))
+    fig, axes = plt.subplots(len(PARAMETERS), 1, sharex=True, figsize=(width_in, 10.0), dpi=dpi)
+    fig.subplots_adjust(left=0.09, right=0.985, top=0.90 if timeline else 0.95, bottom=0.06, hspace=0.12)
+    span = (float(times[0]), float(times[-1]) if times.shape[0] > 1 else float(times[0]) + 1.0)
+    knots = _knots_by_parameter(traj.provenance) if traj.provenance else {}
+    for j, (ax, name) in enumerate(zip(axes, PARAMETERS)):
+        ax.axhline(0.0, color="0.75", lw=0.8, zorder=0)
+        if timeline is not None:
+            _draw_boundaries(ax, timeline)
+        ax.plot(times, values[:, j], color="C0", lw=1.8)
+        if name in knots:
+            for kind, marker, face in (("onset", "o", "C3"), ("offset", "o", "white")):
+                t, v = knots[name].get(kind, ([], []))
+                if len(t):
+                    ax.plot(t, v, marker, ms=4.5, mec="C3", mfc=face, ls="none", zorder=3)
+        ax.set_ylim(-1.08, 1.08)
+        ax.set_yticks([-1, 0, 1])
+        ax.set_xlim(*span)
+        ax.set_ylabel(f"{name}\n{PARAMETER_LABELS[name]}", rotation=0, ha="right", va="center", fontsize=9)
+        ax.tick_params(labelsize=8)
+    axes[-1].set_xlabel("time (s)")
+    labels: list[str] = []
+    if timeline is not None:
+        labels = _label_phones(axes[0], timeline, span)
+    if title:
+        fig.suptitle(title, fontsize=11, y=0.995)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format=(os.path.splitext(str(path))[1][1:] or "png").lower())
+    plt.close(fig)
+    return labels
+
+
+def _knots_by_parameter(provenance: list[dict]) -> dict:
+    out: dict = {}
+    for entry in provenance:
+        if entry.get("target") is None or entry.get("kind") not in ("onset", "offset"):
+            continue
+        if entry.get("symbol") == PAUSE:
+            continue
+        t, v = out.setdefault(entry["parameter"], {}).setdefault(entry["kind"], ([], []))
+        t.append(entry["time_s"])
+        v.append(entry["value"])
+    return out
+
+
+def _draw_boundaries(ax, timeline: Timeline) -> None:
+    word_edges = {round(w.start, 6) for w in timeline.words} | {round(w.end, 6) for w in timeline.words}
+    for p in timeline.phones:
+        edge = round(p.start, 6)
+        ax.axvline(p.start, color="0.35" if edge in word_edges else "0.7",
+                   lw=0.9 if edge in word_edges else 0.6, ls="-" if edge in word_edges else ":", zorder=0)
+    if timeline.phones:
+        ax.axvline(timeline.phones[-1].end, color="0.35", lw=0.9, zorder=0)
+    for p in timeline.phones:
+        if p.phone == PAUSE:
+            ax.axvspan(p.start, p.end, color="0.93", zorder=-1, lw=0)
+
+
+def _label_phones(ax, timeline: Timeline, span: tuple[float, float]) -> list[str]:
+    transform = ax.get_xaxis_transform()
+    drawn: list[str] = []
+    lo, hi = span
+    for p in timeline.phones:
+        mid = 0.5 * (p.start + p.end)
+        if lo <= mid <= hi:
+            ax.text(mid, 1.04, p.phone, transform=transform, ha="center", va="bottom", fontsize=10,
+                    color="0.5" if p.phone == PAUSE else "black")
+            drawn.append(p.phone)
+    for w in timeline.words:
+        mid = 0.5 * (w.start + w.end)
+        if lo <= mid <= hi:
+            ax.text(mid, 1.22, w.text, transform=transform, ha="center", va="bottom", fontsize=10,
+                    style="italic", color="C0")
+            drawn.append(w.text)
+    return drawn
