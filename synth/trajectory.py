@@ -12,7 +12,8 @@ vowel's gesture starts at the onset of its syllable (Krakow), not at the vowel i
 knot value is ``resist * own_target + (1 - resist) * track(t)``; a parameter a phone leaves
 unspecified takes the track value. Lags (``lag`` rules, ms, signed) shift a phone's onset transition
 (previous offset knot and its onset knot) and its offset transition (its offset knot and the next
-phone's onset knot), so a transition's half-way point moves by exactly the lag.
+phone's onset knot), so a transition's half-way point moves by exactly the lag (limited to
+:data:`LAG_CAP` of the shorter phone of the transition, so fast speech keeps its knots in order).
 
 Everything after the per-phone rule look-up is NumPy over all knots and frames (no per-frame loop).
 """
@@ -33,6 +34,10 @@ from synth.types import FRAME_RATE_HZ, PARAMETERS, Timeline, Trajectories
 N_PARAMS = len(PARAMETERS)
 _MIN_PIECE_S = 1e-4
 """Knots closer than this (after lags) are pushed apart so no piece has zero length."""
+
+
+LAG_CAP = 0.2
+"""A transition's lag shift is at most this fraction of the shorter of its two phones."""
 
 
 class TrajectoryClampWarning(UserWarning):
@@ -240,9 +245,15 @@ def piece_table(timeline: Timeline, *, targets: TargetRules | None = None,
     base_off = ends - reach_off * dur
     shift_into = lag_on.copy()             # transition into phone i: its onset lag ...
     shift_into[1:] += lag_off[:-1]          # ... plus the offset lag of the phone it leaves
+    # a lag is limited to LAG_CAP of the shorter phone of its transition, so that in fast speech
+    # knots keep their order instead of piling up
+    cap = dur.copy()
+    cap[1:] = np.minimum(dur[1:], dur[:-1])
+    cap *= LAG_CAP
+    np.clip(shift_into, -cap[:, None], cap[:, None], out=shift_into)
     shift_out = np.zeros((n, N_PARAMS))
     shift_out[:-1] = shift_into[1:]
-    shift_out[-1] = lag_off[-1]
+    shift_out[-1] = np.clip(lag_off[-1], -LAG_CAP * dur[-1], LAG_CAP * dur[-1])
     k = 2 * n + 1
     times = np.empty((k, N_PARAMS))
     times[0] = starts[0] + shift_into[0]

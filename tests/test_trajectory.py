@@ -236,3 +236,20 @@ def test_pause_returns_to_rest():
     timeline.phones.append(TimedPhone("_", end, end + 0.3))
     traj = build_trajectories(timeline)
     assert np.allclose(traj.values[-1], 0.0)
+
+
+def test_fast_speech_keeps_pieces_in_order_without_steep_artefacts():
+    from synth.timing import build_timeline
+    from synth.types import Syllable, Utterance, Word
+
+    words = [Word("över", [Syllable(["øː"], 1), Syllable("v ə r".split(), 0)], 1),
+             Word("havet", [Syllable("h ɑː".split(), 1), Syllable("v ə t".split(), 0)], 2)]
+    utterance = Utterance("över havet", words, [(0, 2)])
+    steepest = {}
+    for rate in (1.0, 3.0):
+        traj = build_trajectories(build_timeline(utterance, rate=rate), frame_rate_hz=2000)
+        steepest[rate] = np.abs(np.diff(traj.values, axis=0)).max() * 2000
+        table = piece_table(traj.timeline)
+        assert np.all(np.diff(table.times_s, axis=0) > 0)
+    # slopes grow with the rate, not beyond it (no knots piled up by lags)
+    assert steepest[3.0] < 3.6 * steepest[1.0]
