@@ -253,3 +253,26 @@ def test_fast_speech_keeps_pieces_in_order_without_steep_artefacts():
         assert np.all(np.diff(table.times_s, axis=0) > 0)
     # slopes grow with the rate, not beyond it (no knots piled up by lags)
     assert steepest[3.0] < 3.6 * steepest[1.0]
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from synth.phoneset import phone_table  # noqa: E402
+
+ALL_PHONES = sorted(phone_table()) + ["_", "kː", "sː"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(ALL_PHONES), st.floats(0.0, 0.3)), min_size=1, max_size=25))
+def test_any_phone_sequence_gives_ordered_knots_and_bounded_finite_tracks(items):
+    phones, t = [], 0.0
+    for k, (symbol, d) in enumerate(items):
+        phones.append(TimedPhone(symbol, t, t + d, None if symbol == "_" else 0, None))
+        t += d
+    timeline = Timeline(phones, [TimedWord("x", 0.0, t)], [])
+    traj = build_trajectories(timeline)
+    table = piece_table(timeline)
+    assert np.all(np.diff(table.times_s, axis=0) > 0)
+    assert np.all(np.isfinite(traj.values)) and np.all(np.abs(traj.values) <= 1.0)
+    assert traj.n_frames == int(np.floor(t * 100 + 1e-9)) + 1
+    assert len(traj.provenance) == 6 * (2 * len(phones) + 1)
