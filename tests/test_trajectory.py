@@ -236,3 +236,43 @@ def test_pause_returns_to_rest():
     timeline.phones.append(TimedPhone("_", end, end + 0.3))
     traj = build_trajectories(timeline)
     assert np.allclose(traj.values[-1], 0.0)
+
+
+def test_fast_speech_keeps_pieces_in_order_without_steep_artefacts():
+    from synth.timing import build_timeline
+    from synth.types import Syllable, Utterance, Word
+
+    words = [Word("över", [Syllable(["øː"], 1), Syllable("v ə r".split(), 0)], 1),
+             Word("havet", [Syllable("h ɑː".split(), 1), Syllable("v ə t".split(), 0)], 2)]
+    utterance = Utterance("över havet", words, [(0, 2)])
+    steepest = {}
+    for rate in (1.0, 3.0):
+        traj = build_trajectories(build_timeline(utterance, rate=rate), frame_rate_hz=2000)
+        steepest[rate] = np.abs(np.diff(traj.values, axis=0)).max() * 2000
+        table = piece_table(traj.timeline)
+        assert np.all(np.diff(table.times_s, axis=0) > 0)
+    # slopes grow with the rate, not beyond it (no knots piled up by lags)
+    assert steepest[3.0] < 3.6 * steepest[1.0]
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from synth.phoneset import phone_table  # noqa: E402
+
+ALL_PHONES = sorted(phone_table()) + ["_", "kː", "sː"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(ALL_PHONES), st.floats(0.0, 0.3)), min_size=1, max_size=25))
+def test_any_phone_sequence_gives_ordered_knots_and_bounded_finite_tracks(items):
+    phones, t = [], 0.0
+    for k, (symbol, d) in enumerate(items):
+        phones.append(TimedPhone(symbol, t, t + d, None if symbol == "_" else 0, None))
+        t += d
+    timeline = Timeline(phones, [TimedWord("x", 0.0, t)], [])
+    traj = build_trajectories(timeline)
+    table = piece_table(timeline)
+    assert np.all(np.diff(table.times_s, axis=0) > 0)
+    assert np.all(np.isfinite(traj.values)) and np.all(np.abs(traj.values) <= 1.0)
+    assert traj.n_frames == int(np.floor(t * 100 + 1e-9)) + 1
+    assert len(traj.provenance) == 6 * (2 * len(phones) + 1)
