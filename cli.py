@@ -144,7 +144,74 @@ def register_fit(sub, parent) -> None:
 
 
 def register_audio(sub, parent) -> None:
-    return None
+    p = sub.add_parser("audio", parents=[parent],
+                       help="Swedish text (or a timing file) -> speech audio (.wav or .flac)")
+    add_text_arguments(p, required=False)
+    p.add_argument("--timing", metavar="FILE",
+                   help="speak this timeline (.json, .TextGrid or .pho) with the formant voice instead of text")
+    p.add_argument("-o", "--output", metavar="OUT", required=True, help="output audio file: .wav or .flac")
+    p.add_argument("--voice", choices=("formant", "espeak"), default="formant",
+                   help="formant: the built-in Klatt-style voice (default); espeak: espeak-ng's own voice")
+    p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast; default 1)")
+    p.add_argument("--sample-rate", type=int, default=None, metavar="HZ",
+                   help="output sample rate in Hz (default 22050 for the formant voice, espeak's own for espeak)")
+    p.set_defaults(run=run_audio)
+
+
+def audio_for_arguments(args):
+    """(samples, rate, timeline) for the ``audio`` command's arguments: the same Timeline the
+    ``timeline`` command gives for the same text and options (analyse -> build_timeline)."""
+    import math
+
+    from synth.audio import DEFAULT_SAMPLE_RATE, formant_voice
+
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise IntraoralError(f"--rate must be a positive number, got {args.rate}")
+    if args.sample_rate is not None and not 8000 <= args.sample_rate <= 96000:
+        raise IntraoralError(f"--sample-rate {args.sample_rate}: expected a rate between 8000 and 96000 Hz")
+    if args.timing is not None:
+        if args.text is not None or args.text_file is not None:
+            raise IntraoralError("give either TEXT/--text-file or --timing, not both")
+        if args.voice != "formant":
+            raise IntraoralError("--timing works with the formant voice only (espeak makes its own timing)")
+        from synth.formats import read_timeline
+
+        timeline = read_timeline(args.timing)
+        rate = args.sample_rate or DEFAULT_SAMPLE_RATE
+        return formant_voice(timeline, sample_rate=rate), rate, timeline
+    text = read_text_argument(args)
+    if text is None:
+        raise IntraoralError("no text given: pass TEXT, '-' for standard input, --text-file FILE or --timing FILE")
+    if args.voice == "espeak":
+        from synth.espeak_voice import espeak_voice
+
+        samples, rate, timeline = espeak_voice(text)
+        if args.sample_rate is not None and args.sample_rate != rate:
+            from scipy.signal import resample_poly
+
+            divisor = math.gcd(args.sample_rate, rate)
+            samples = resample_poly(samples, args.sample_rate // divisor, rate // divisor).astype("float32")
+            rate = args.sample_rate
+        return samples, rate, timeline
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+
+    timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
+    rate = args.sample_rate or DEFAULT_SAMPLE_RATE
+    return formant_voice(timeline, sample_rate=rate), rate, timeline
+
+
+def run_audio(args) -> int:
+    from synth.atomic import check_writable
+    from synth.audio import AUDIO_SUFFIXES, write_audio
+
+    if Path(args.output).suffix.lower() not in AUDIO_SUFFIXES:
+        raise IntraoralError(f"{args.output}: audio output must end in .wav or .flac")
+    check_writable(args.output)
+    samples, rate, _ = audio_for_arguments(args)
+    write_audio(args.output, samples, rate)
+    info(args, f"wrote {args.output} ({len(samples) / rate:.2f} s at {rate} Hz, {args.voice} voice)")
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------

@@ -422,7 +422,7 @@ def peak_normalised(b: np.ndarray, a: np.ndarray, freq_hz: np.ndarray, sample_ra
 
 
 def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
-                         *, chunk_frames: int = 2048) -> np.ndarray:
+                         *, chunk_frames: int = 512) -> np.ndarray:
     """Filter ``x`` [shape=(n,)] by a second-order section whose coefficients change every ``hop`` samples.
 
     ``b``, ``a`` [shape=(n_frames, 3)] (``a[:, 0] == 1``); frame ``k`` covers samples

@@ -1,0 +1,97 @@
+"""``intraoral audio``: text or a timing file -> WAV/FLAC, driven through the CLI as a user would."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from synth.audio import read_audio
+from synth.types import TimedPhone, TimedWord, TimedSyllable, Timeline
+
+TEXT = "Sju sjösjuka sjömän"
+
+
+def _timeline_json(path) -> Timeline:
+    timeline = Timeline(
+        phones=[TimedPhone("_", 0.0, 0.1), TimedPhone("m", 0.1, 0.18, 0, 0), TimedPhone("ɑː", 0.18, 0.4, 0, 0),
+                TimedPhone("l", 0.4, 0.47, 0, 1), TimedPhone("a", 0.47, 0.58, 0, 1),
+                TimedPhone("n", 0.58, 0.7, 0, 1), TimedPhone("_", 0.7, 0.8)],
+        words=[TimedWord("målan", 0.1, 0.7, 2)],
+        syllables=[TimedSyllable(0.1, 0.4, 0, 1), TimedSyllable(0.4, 0.7, 0, 0)],
+    )
+    path.write_text(json.dumps(timeline.to_dict(), ensure_ascii=False), encoding="utf-8")
+    return timeline
+
+
+def test_audio_from_text_writes_a_wav_as_long_as_the_timeline(tmp_path):
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+
+    out = tmp_path / "sju.wav"
+    result = run_cli("audio", TEXT, "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    samples, rate = read_audio(out)
+    timeline = build_timeline(analyse(TEXT))
+    assert rate == 22050
+    assert len(samples) == round(timeline.duration_s * rate)
+    assert 0.3 < np.max(np.abs(samples)) <= 1.0  # speech, not silence
+    assert [p.name for p in tmp_path.iterdir()] == ["sju.wav"]
+
+
+def test_rate_option_gives_the_same_timeline_as_build_timeline(tmp_path):
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+
+    out = tmp_path / "fast.flac"
+    result = run_cli("audio", TEXT, "--rate", "1.5", "--sample-rate", "16000", "-o", str(out), "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == ""
+    samples, rate = read_audio(out)
+    assert rate == 16000
+    assert len(samples) == round(build_timeline(analyse(TEXT), rate=1.5).duration_s * 16000)
+    assert len(samples) < round(build_timeline(analyse(TEXT)).duration_s * 16000)
+
+
+def test_audio_from_a_timing_file_is_deterministic(tmp_path):
+    timing = tmp_path / "malan.json"
+    timeline = _timeline_json(timing)
+    first, second = tmp_path / "a.wav", tmp_path / "b.wav"
+    for out in (first, second):
+        result = run_cli("audio", "--timing", str(timing), "-o", str(out))
+        assert result.returncode == 0, result.stderr
+    samples, rate = read_audio(first)
+    assert len(samples) == round(timeline.duration_s * rate)
+    assert first.read_bytes() == second.read_bytes()
+
+
+def test_espeak_voice_writes_its_own_audio(tmp_path):
+    out = tmp_path / "espeak.wav"
+    result = run_cli("audio", TEXT, "--voice", "espeak", "-o", str(out))
+    if result.returncode == 2 and "espeak" in result.stderr and "install" in result.stderr:
+        pytest.skip("libespeak-ng is not available here")
+    assert result.returncode == 0, result.stderr
+    samples, rate = read_audio(out)
+    assert len(samples) / rate > 0.5 and np.max(np.abs(samples)) > 0.05
+
+
+@pytest.mark.parametrize("args, message", [
+    (["hej", "-o", "{tmp}/out.mp3"], "must end in .wav or .flac"),
+    (["hej", "-o", "{tmp}/missing/out.wav"], "does not exist"),
+    (["hej", "--rate", "0", "-o", "{tmp}/out.wav"], "--rate must be a positive number"),
+    (["hej", "--sample-rate", "100", "-o", "{tmp}/out.wav"], "--sample-rate 100"),
+    (["--timing", "{tmp}/nope.json", "-o", "{tmp}/out.wav"], "nope.json"),
+    (["--timing", "{tmp}/bad.json", "-o", "{tmp}/out.wav"], "bad.json"),
+    (["hej", "--timing", "{tmp}/bad.json", "-o", "{tmp}/out.wav"], "not both"),
+    (["-o", "{tmp}/out.wav"], "no text given"),
+], ids=["bad-suffix", "missing-folder", "zero-rate", "bad-sample-rate", "missing-timing", "malformed-timing",
+        "text-and-timing", "no-text"])
+def test_bad_input_gives_one_line_exit_2_and_no_file(tmp_path, args, message):
+    (tmp_path / "bad.json").write_text('{"phones": [{"phone": "a", "start": 0.0}', encoding="utf-8")
+    result = run_cli("audio", *[a.replace("{tmp}", str(tmp_path)) for a in args])
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
