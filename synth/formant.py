@@ -585,7 +585,7 @@ def synthesise(tracks: ControlTracks, rules: FormantRules | None = None, *, seed
         parallel += sample_gain[k] * lfilter(b[0], a[0], source)
     parallel += sample_gain[5] * source * 0.5
 
-    out = cascade * 0.5 + parallel * 0.35
+    out = cascade * 0.5 + parallel * 1.4
     out = lfilter([1.0, -1.0], [1.0, -0.995], out)  # remove DC
     peak = float(np.max(np.abs(out))) if n else 0.0
     if peak > 0:
