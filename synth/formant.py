@@ -40,6 +40,8 @@ TILT_POLE = 0.35
 """One-pole low-pass on the glottal source (spectral tilt)."""
 JITTER = 0.006
 """Relative size of the slow random F0 perturbation."""
+UNSTRESSED_DB = -4.0
+"""Voicing level of phones in unstressed syllables, relative to the rule file's AV."""
 OUTPUT_PEAK = 0.8
 """The waveform is scaled so its largest sample is this (full scale is 1.0)."""
 PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
@@ -328,6 +330,9 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         # source levels (sample rate), edges of a few ms
         src = min(0.006, 0.25 * d)
         level = ac.get("AV")
+        if level > 0 and phone.syllable is not None and phone.syllable < len(timeline.syllables) \
+                and timeline.syllables[phone.syllable].stress == 0:
+            level += UNSTRESSED_DB
         av.add(s + src, level)
         if ac.get("tap") and d > 0.03:
             av.add(s + 0.3 * d, level)

@@ -225,6 +225,16 @@ def test_nasal_murmur_is_low_frequency_and_weaker_than_the_vowel(nasal):
     assert -20 < 20 * np.log10(rms(murmur) / rms(vowel)) < -3
 
 
+def test_unstressed_syllable_is_quieter_than_the_stressed_one():
+    tl = hand_timeline([("x", 2, [(1, [("m", 80), ("a", 200)]), (0, [("m", 80), ("a", 200)])])])
+    x = formant_voice(tl).astype(float)
+
+    def rms(p):
+        return np.sqrt(np.mean(x[int((p.start + 0.05) * SR):int((p.end - 0.05) * SR)] ** 2))
+
+    assert rms(tl.phones[4]) < 0.85 * rms(tl.phones[2])
+
+
 # --------------------------------------------------------------------------------------------------
 # Word accents, measured on the signal
 
