@@ -46,7 +46,7 @@ OUTPUT_PEAK = 0.8
 """The waveform is scaled so its largest sample is this (full scale is 1.0)."""
 PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
 _OFF_DB = -60.0
-_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap"}
+_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap"}
 _GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "FNP", "BNP", "BNZ",
                 "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms"}
 RULE_FILE = "formants.rules"
@@ -318,9 +318,15 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         vot = min(ac.get("vot_ms") / 1000.0, 0.45 * d) if manner == "stop" else 0.0
         release = e - vot
         hold_end = max(s + edge, release) if manner == "stop" else e - edge
+        glide = [ac.settings.get(f"end_F{k + 1}") for k in range(3)] + [None]
         for k in range(4):
             formant_keys[k].add(s + edge, targets[k])
-            formant_keys[k].add(hold_end, targets[k])
+            if is_vowel and glide[k] is not None and d > 0.08:
+                # an offglide: the target holds to mid-vowel, then moves to the end value
+                formant_keys[k].add(s + max(edge, 0.5 * d), targets[k])
+                formant_keys[k].add(hold_end, glide[k])
+            else:
+                formant_keys[k].add(hold_end, targets[k])
             bandwidth_keys[k].add(s + edge, ac.bandwidths_hz[k])
             bandwidth_keys[k].add(hold_end, ac.bandwidths_hz[k])
         zero = ac.get("nasal", g["FNP"]) or g["FNP"]
