@@ -30,7 +30,7 @@ BASELINE_FLOOR_HZ = 88.0
 """The baseline never falls below this."""
 FINAL_LOW_HZ = 80.0
 """F0 at the end of every phrase (the boundary tone L%)."""
-FINAL_FALL_S = 0.18
+FINAL_FALL_S = 0.08
 """The final low is approached over this time before the phrase end."""
 ACCENT_PEAK_HZ = 30.0
 """Height of an accent peak above the baseline."""
@@ -102,7 +102,7 @@ def accent_targets(timeline: Timeline) -> list[tuple[float, float]]:
         valley_t = min(syl.end + 0.05 * second_dur, second.start + 0.2 * second_dur) \
             if second is later[0] else syl.end
         targets.append((valley_t, ACCENT_VALLEY_HZ))
-        targets.append((second.start + 0.6 * second_dur, k * SECOND_PEAK_HZ))
+        targets.append((second.start + 0.45 * second_dur, k * SECOND_PEAK_HZ))
         targets.append((max(word.end - 0.02, second.start + 0.85 * second_dur), ACCENT_VALLEY_HZ * 0.5))
     targets.sort(key=lambda t: t[0])
     return targets
@@ -131,8 +131,9 @@ def f0_contour(timeline: Timeline, times_s: np.ndarray) -> np.ndarray:
         t_points = np.array([t for t, _ in targets])
         v_points = np.array([v for _, v in targets])
         # back to the baseline between words far apart and at the phrase edges
+        # phrase starts at the baseline; phrase ends stay low (no rise after the last accent)
         anchors_t = np.concatenate([starts, np.array([p[1] for p in phrases])])
-        anchors_v = np.zeros(anchors_t.size)
+        anchors_v = np.concatenate([np.zeros(len(phrases)), np.full(len(phrases), ACCENT_VALLEY_HZ)])
         t_all = np.concatenate([t_points, anchors_t])
         v_all = np.concatenate([v_points, anchors_v])
         order = np.argsort(t_all, kind="stable")

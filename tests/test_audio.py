@@ -89,14 +89,14 @@ def f0_track(samples: np.ndarray, sample_rate: int, step_s: float = 0.01) -> tup
         seg = x[lo:lo + size + hi_lag]
         head = seg[:size] - seg[:size].mean()
         times.append((lo + size / 2) / sample_rate)
-        if np.sqrt(np.mean(head ** 2)) < 0.3 * level:
+        if np.sqrt(np.mean(head ** 2)) < 0.1 * level:
             f0.append(np.nan)
             continue
         corr = np.array([head @ (seg[lag:lag + size] - seg[lag:lag + size].mean()) for lag in range(lo_lag, hi_lag)])
         norm = np.sqrt((head @ head) * np.array([np.sum((seg[lag:lag + size] - seg[lag:lag + size].mean()) ** 2)
                                                  for lag in range(lo_lag, hi_lag)]))
         best = int(np.argmax(corr / norm))
-        if corr[best] / norm[best] < 0.6:
+        if corr[best] / norm[best] < 0.5:
             f0.append(np.nan)
             continue
         # parabolic refinement of the lag
@@ -272,6 +272,16 @@ def test_accent_1_peak_comes_earlier_in_the_stressed_syllable_than_accent_2():
     assert _peaks(_accent_word(1))[0] < _peaks(_accent_word(2))[0]
 
 
+@pytest.mark.parametrize("word, accent, n_peaks", [("lammen", 1, 1), ("armen", 1, 1), ("mamma", 2, 2), ("måla", 2, 2)])
+def test_accents_of_real_words_through_front_end_and_timing(word, accent, n_peaks):
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+
+    tl = build_timeline(analyse(word))
+    assert tl.words[0].accent == accent
+    assert len(_peaks(tl)) == n_peaks
+
+
 def test_phrase_declination_lowers_f0_over_the_phrase():
     word = ("mɑːlan", 1, [(1, [("m", 90), ("ɑː", 230)]), (0, [("l", 80), ("a", 110), ("n", 140)])])
     tl = hand_timeline([word] * 4)
@@ -351,6 +361,18 @@ def test_formant_tracks_move_smoothly_between_phones():
     assert np.max(np.abs(np.diff(f2))) < 120  # Hz per 5 ms frame: a glide, not a jump
     t = tracks.frame_times_s
     assert f2[np.argmin(np.abs(t - 0.25))] > 2000 and f2[np.argmin(np.abs(t - 0.45))] < 800
+
+
+def test_offglide_moves_the_long_vowel_towards_its_end_value():
+    tl = sustained("uː", 300)
+    tracks = control_tracks(tl, SR)
+    t = tracks.frame_times_s
+    f2 = tracks.formants_hz[:, 1]
+    vowel = tl.phones[1]
+    middle = f2[np.argmin(np.abs(t - (vowel.start + 0.45 * vowel.duration_s)))]
+    late = f2[np.argmin(np.abs(t - (vowel.end - 0.03)))]
+    assert middle == pytest.approx(620, abs=15)
+    assert late < middle - 25
 
 
 def test_shipped_rule_file_covers_every_phone():
