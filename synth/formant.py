@@ -40,11 +40,13 @@ TILT_POLE = 0.35
 """One-pole low-pass on the glottal source (spectral tilt)."""
 JITTER = 0.006
 """Relative size of the slow random F0 perturbation."""
+UNSTRESSED_DB = -4.0
+"""Voicing level of phones in unstressed syllables, relative to the rule file's AV."""
 OUTPUT_PEAK = 0.8
 """The waveform is scaled so its largest sample is this (full scale is 1.0)."""
 PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
 _OFF_DB = -60.0
-_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap"}
+_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap"}
 _GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "FNP", "BNP", "BNZ",
                 "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms"}
 RULE_FILE = "formants.rules"
@@ -316,9 +318,15 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         vot = min(ac.get("vot_ms") / 1000.0, 0.45 * d) if manner == "stop" else 0.0
         release = e - vot
         hold_end = max(s + edge, release) if manner == "stop" else e - edge
+        glide = [ac.settings.get(f"end_F{k + 1}") for k in range(3)] + [None]
         for k in range(4):
             formant_keys[k].add(s + edge, targets[k])
-            formant_keys[k].add(hold_end, targets[k])
+            if is_vowel and glide[k] is not None and d > 0.08:
+                # an offglide: the target holds to mid-vowel, then moves to the end value
+                formant_keys[k].add(s + max(edge, 0.5 * d), targets[k])
+                formant_keys[k].add(hold_end, glide[k])
+            else:
+                formant_keys[k].add(hold_end, targets[k])
             bandwidth_keys[k].add(s + edge, ac.bandwidths_hz[k])
             bandwidth_keys[k].add(hold_end, ac.bandwidths_hz[k])
         zero = ac.get("nasal", g["FNP"]) or g["FNP"]
@@ -328,6 +336,9 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         # source levels (sample rate), edges of a few ms
         src = min(0.006, 0.25 * d)
         level = ac.get("AV")
+        if level > 0 and phone.syllable is not None and phone.syllable < len(timeline.syllables) \
+                and timeline.syllables[phone.syllable].stress == 0:
+            level += UNSTRESSED_DB
         av.add(s + src, level)
         if ac.get("tap") and d > 0.03:
             av.add(s + 0.3 * d, level)
@@ -422,7 +433,7 @@ def peak_normalised(b: np.ndarray, a: np.ndarray, freq_hz: np.ndarray, sample_ra
 
 
 def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
-                         *, chunk_frames: int = 2048) -> np.ndarray:
+                         *, chunk_frames: int = 512) -> np.ndarray:
     """Filter ``x`` [shape=(n,)] by a second-order section whose coefficients change every ``hop`` samples.
 
     ``b``, ``a`` [shape=(n_frames, 3)] (``a[:, 0] == 1``); frame ``k`` covers samples
@@ -585,7 +596,7 @@ def synthesise(tracks: ControlTracks, rules: FormantRules | None = None, *, seed
         parallel += sample_gain[k] * lfilter(b[0], a[0], source)
     parallel += sample_gain[5] * source * 0.5
 
-    out = cascade * 0.5 + parallel * 0.35
+    out = cascade * 0.5 + parallel * 1.4
     out = lfilter([1.0, -1.0], [1.0, -0.995], out)  # remove DC
     peak = float(np.max(np.abs(out))) if n else 0.0
     if peak > 0:
