@@ -570,10 +570,21 @@ def register_synth(sub, parent) -> None:
     p.set_defaults(run=run_demo)
 
 
+def check_video_arguments(args) -> None:
+    """Refuse bad video options and a missing EGL before any synthesis work is done."""
+    from render.gl import create_context
+    from render.video import check_video_options
+
+    check_video_options(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
+                        frames_dir=args.frames)
+    create_context().release()
+
+
 def run_synth(args) -> int:
     from synth import pipeline
 
     text = read_text_argument(args)
+    check_video_arguments(args)
     if args.timing is not None:
         if text is not None:
             raise IntraoralError("give either TEXT or --timing (with --audio), not both")
