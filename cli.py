@@ -272,7 +272,98 @@ def run_convert(args) -> int:
 
 
 def register_model(sub, parent) -> None:
-    return None
+    model = sub.add_parser("model", parents=[parent], help="build or inspect the tongue model file")
+    model_sub = model.add_subparsers(dest="model_command", metavar="WHAT")
+    p = model_sub.add_parser("build", parents=[parent], help="build the default speaker (deterministic)")
+    p.add_argument("-o", "--output", metavar="FILE.npz", default=None,
+                   help="model file to write (default: the shipped synth/models/default_speaker.npz)")
+    p.set_defaults(run=run_model_build)
+    p = model_sub.add_parser("info", parents=[parent], help="summarise a model file: sizes, ranges, checks")
+    p.add_argument("file", metavar="FILE", nargs="?", default=None, help="model file (default: the shipped speaker)")
+    p.add_argument("--model", metavar="FILE", default=None, help="same as FILE")
+    p.set_defaults(run=run_model_info)
+    model.set_defaults(run=lambda args: (model.print_help(sys.stderr), 2)[1])
+
+    p = sub.add_parser("epg", parents=[parent],
+                       help="virtual EPG (62 electrodes, COG, LAT) for TEXT or a trajectory file")
+    add_text_arguments(p, required=False)
+    p.add_argument("--trajectories", metavar="FILE", help="trajectory file (.csv/.json/.npz) instead of TEXT")
+    p.add_argument("-o", "--output", metavar="FILE", required=True,
+                   help="FILE.json (frames + phones), FILE.csv (one line per frame) or FILE.png (palatograms)")
+    p.add_argument("--model", metavar="FILE", help="tongue model file (default: the shipped speaker)")
+    p.add_argument("--collisions", choices=("grid", "exact"), default="grid",
+                   help="collision correction before the contacts are read (default: grid)")
+    p.add_argument("--strip", action="store_true",
+                   help="PNG: palatograms evenly spaced over time instead of one per phone midpoint")
+    p.add_argument("--rate", type=float, default=1.0, help="speaking rate for TEXT (2 = twice as fast)")
+    p.set_defaults(run=run_epg)
+
+
+def run_model_build(args) -> int:
+    from synth.model import DEFAULT_MODEL_PATH, save_model
+    from synth.model_builder import build_model_with_candidates
+
+    path = args.output or str(DEFAULT_MODEL_PATH)
+    save_model(build_model_with_candidates(), path)
+    info(args, f"wrote model to {path}")
+    return 0
+
+
+def run_model_info(args) -> int:
+    from synth.model import load_model, model_summary
+
+    if args.file and args.model:
+        raise IntraoralError("give the model file either as FILE or with --model, not both")
+    sys.stdout.write(model_summary(load_model(args.file or args.model)))
+    return 0
+
+
+def run_epg(args) -> int:
+    from pathlib import Path as _Path
+
+    from synth.atomic import check_writable, write_text_atomic
+    from synth.model import load_model
+    from synth.pipeline import result_from_timeline, result_from_trajectories
+
+    out = _Path(args.output)
+    kind = out.suffix.lower()
+    if kind not in (".json", ".csv", ".png"):
+        raise IntraoralError(f"{out}: unknown output type {out.suffix or '(none)'!r}: expected .json, .csv or .png")
+    check_writable(out)
+    text = read_text_argument(args)
+    if (text is None) == (args.trajectories is None):
+        raise IntraoralError("give either TEXT (or --text-file) or --trajectories FILE")
+    model = load_model(args.model)
+    if args.trajectories is not None:
+        from synth.formats import read_trajectories
+
+        result = result_from_trajectories(read_trajectories(args.trajectories), model=model,
+                                          collisions=args.collisions)
+    else:
+        from synth.frontend import analyse
+        from synth.timing import build_timeline
+
+        if not text.strip():
+            raise IntraoralError("empty text: nothing to say")
+        timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
+        result = result_from_timeline(timeline, model=model, collisions=args.collisions)
+    epg, timeline = result.epg, result.timeline
+    if kind == ".png":
+        from render.palatogram import write_palatograms
+
+        write_palatograms(out, epg, model, timeline=timeline, mode="strip" if args.strip else None)
+    elif kind == ".json":
+        import json
+
+        from synth.epg import epg_frames_to_json
+
+        write_text_atomic(out, json.dumps(epg_frames_to_json(epg, model, timeline), ensure_ascii=False) + "\n")
+    else:
+        from synth.epg import epg_frames_to_csv
+
+        write_text_atomic(out, epg_frames_to_csv(epg, model))
+    info(args, f"wrote {len(epg.times_s)} EPG frames to {out}")
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------

@@ -184,3 +184,15 @@ def epg_frames_to_json(epg: EpgFrames, model=None, timeline=None) -> dict:
         out["phones"] = [{"phone": p.phone, "start": round(p.start, 4), "end": round(p.end, 4)}
                          for p in timeline.phones]
     return out
+
+
+def epg_frames_to_csv(epg: EpgFrames, model=None) -> str:
+    """One line per frame: ``time,cog,lat,row1,...,row8`` (rows as in :func:`pattern_rows`)."""
+    rows = getattr(model, "electrode_rows", None)
+    cols = getattr(model, "electrode_columns", None)
+    lines = ["time,cog,lat," + ",".join(f"row{r}" for r in range(1, 9))]
+    for t, c, g, l in zip(epg.times_s, epg.contacts, epg.cog, epg.lat):
+        cog = "" if np.isnan(g) else f"{g:.4f}"
+        lat = "" if np.isnan(l) else f"{l:.4f}"
+        lines.append(f"{t:.4f},{cog},{lat}," + ",".join(pattern_rows(c, rows, cols)))
+    return "\n".join(lines) + "\n"

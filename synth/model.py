@@ -313,3 +313,67 @@ def deform(model: TongueModel, activations, times_s=None) -> Shapes:
     r, t = model.jaw_transform(a[:, 0])
     times = np.arange(n) / FRAME_RATE_HZ if times_s is None else np.asarray(times_s, float)
     return Shapes(times_s=times, vertices=verts, jaw_rotation=r, jaw_translation=t, planned=verts)
+
+
+# --------------------------------------------------------------------------------------------------
+# Summary (``intraoral model info``)
+
+
+def rest_checks(model: TongueModel) -> dict:
+    """Checks of the rest shape: deepest penetration (mm, exact surfaces; <= 0 means none) of any
+    tongue vertex through the palate and the jaw, and the smallest tongue-to-lower-incisor gap."""
+    from synth.collision import closest_surface_points, exact_penetration
+
+    v = model.rest_vertices
+    jgrid = (model.jaw_grid_x, model.jaw_grid_y, model.jaw_grid_z)
+    pal = exact_penetration(v, model.palate_grid_x, model.palate_grid_y, model.palate_grid_z, upper=True)
+    jaw = exact_penetration(v, *jgrid, upper=False)
+    tip = v[model.plane_of_vertex >= 19]
+    d = float(np.linalg.norm(closest_surface_points(tip, *jgrid) - tip, axis=1).min())
+    return {"palate_penetration_mm": float(pal.max()), "jaw_penetration_mm": float(jaw.max()),
+            "tongue_to_lower_incisors_mm": float(d)}
+
+
+def model_summary(model: TongueModel) -> str:
+    """A readable summary: sizes, extents, parameter table, coils and the rest-position checks."""
+    from synth.collision import resolve_collisions
+    from synth.epg import virtual_epg
+
+    v = model.rest_vertices
+    ext = np.ptp(v, axis=0)
+    lines = [
+        f"model file      {model.source}",
+        f"name            {model.metadata.get('name', '?')} (format version {model.metadata.get('format_version')})",
+        f"tongue          {model.n_vertices} vertices, {len(model.faces)} triangles, "
+        f"{int(model.plane_of_vertex.max())} gridplanes",
+        f"tongue extent   {ext[0]:.1f} x {ext[1]:.1f} x {ext[2]:.1f} mm (length x width x height)",
+        f"palate + teeth  {len(model.palate_vertices)} vertices, {len(model.palate_faces)} triangles",
+        f"jaw + teeth     {len(model.jaw_vertices)} vertices, {len(model.jaw_faces)} triangles",
+        f"boundary B_p    {model.palate_grid_z.shape[0]} x {model.palate_grid_z.shape[1]} samples every 2 mm, "
+        f"x {model.palate_grid_x[0]:g}..{model.palate_grid_x[-1]:g}, y {model.palate_grid_y[0]:g}..{model.palate_grid_y[-1]:g}",
+        f"boundary B_j    {model.jaw_grid_z.shape[0]} x {model.jaw_grid_z.shape[1]} samples every 2 mm, "
+        f"x {model.jaw_grid_x[0]:g}..{model.jaw_grid_x[-1]:g}, y {model.jaw_grid_y[0]:g}..{model.jaw_grid_y[-1]:g}",
+        f"collision tests {len(model.palate_test_vertices)} vertices vs palate, "
+        f"{len(model.jaw_test_vertices)} vs jaw per frame",
+        f"EPG electrodes  {len(model.electrodes)} in 8 rows "
+        f"({', '.join(str(int((model.electrode_rows == r).sum())) for r in range(1, 9))})",
+        "EMA coils       " + ", ".join(f"{k}: vertex {c}" if k != "J" else f"J: ({', '.join(f'{x:g}' for x in c)})"
+                                       for k, c in model.ema_coils.items()),
+        "parameters      name  min    max    neutral  description",
+    ]
+    for p in model.parameter_table:
+        lines.append(f"                {p['name']:<5} {p['min']:<6g} {p['max']:<6g} {p['neutral']:<8g} {p['description']}")
+    # Effect of each parameter at its extremes: largest vertex displacement (mm).
+    eff = []
+    for g, name in enumerate(PARAMETERS):
+        d = np.linalg.norm(model.weights[g][:, None] * model.directions[g], axis=1).max()
+        eff.append(f"{name} {d:.1f}")
+    lines.append("reach at +-1     " + ", ".join(eff) + " mm (largest vertex displacement)")
+    chk = rest_checks(model)
+    rest = resolve_collisions(model, deform(model, np.zeros((1, 6))))
+    contacts = int(virtual_epg(model, rest).contacts.sum())
+    ok = chk["palate_penetration_mm"] <= 1e-9 and chk["jaw_penetration_mm"] <= 1e-9
+    lines.append(f"check at rest   {'ok' if ok else 'FAILED'}: deepest penetration palate "
+                 f"{chk['palate_penetration_mm']:.2f} mm, jaw {chk['jaw_penetration_mm']:.2f} mm (<= 0 is none); "
+                 f"tongue to lower incisors {chk['tongue_to_lower_incisors_mm']:.1f} mm; {contacts} EPG contacts")
+    return "\n".join(lines) + "\n"

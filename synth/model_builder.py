@@ -327,6 +327,8 @@ def _tongue_faces():
     l16 = loop[16]
     under16 = [l16[0]] + l16[N_UPPER:][::-1] + [l16[N_UPPER - 1]]
     tris += _zipper([upper[15][0], upper[15][-1]], under16)
+    # Root bottom: plane 1's contour closed by its own left-right edge.
+    tris += _zipper(upper[1][: N_UPPER // 2], upper[1][::-1][: N_UPPER // 2])
     tris = [t for t in tris if len(set(t)) == 3]
     return orient_faces(np.array(tris, dtype=np.int64))
 
@@ -614,14 +616,19 @@ def build_electrodes():
 # --------------------------------------------------------------------------------------------------
 
 
+SETTLE_CLEARANCE_MM = 0.3
+"""Vertical clearance left between the settled tongue tip and the lower incisors' boundary."""
+
+
 def _settle(rest, palate_grid, jaw_grid):
-    """Shift the tongue along x so that its tip just touches the lower incisors without penetrating."""
-    from synth.collision import penetration_depths
+    """Shift the tongue along x so that its tip just touches the lower incisors without penetrating
+    (within :data:`SETTLE_CLEARANCE_MM` of the exact boundary surface)."""
+    from synth.collision import exact_penetration
 
     def worst(shift):
         v = rest + np.array([shift, 0.0, 0.0])
-        return max(penetration_depths(v, *palate_grid, upper=True).max(),
-                   penetration_depths(v, *jaw_grid, upper=False).max())
+        return max(exact_penetration(v, *palate_grid, upper=True).max(),
+                   exact_penetration(v, *jaw_grid, upper=False).max()) + SETTLE_CLEARANCE_MM
 
     lo, hi = -8.0, 8.0  # negative shifts move the tongue forwards
     if worst(hi) > 0:
@@ -632,7 +639,7 @@ def _settle(rest, palate_grid, jaw_grid):
             lo = m
         else:
             hi = m
-    return rest + np.array([hi + 0.02, 0.0, 0.0])
+    return rest + np.array([hi, 0.0, 0.0])
 
 
 def build_model() -> dict:
