@@ -127,20 +127,33 @@ class GridLookup:
         self.outside = len(table) - 1
 
     def rows(self, px, py):
-        kx = np.floor(px).astype(np.intp) - self.x_lo
-        ky = np.floor(py).astype(np.intp) - self.y_lo
+        # floor(p - lo) as one truncation: values in (-1, 0) become -1 like the ones below them
+        kx = (px - (self.x_lo - 1)).astype(np.intp)
+        kx -= 1
+        ky = (py - (self.y_lo - 1)).astype(np.intp)
+        ky -= 1
         ok = (kx >= 0) & (kx < self.nbx) & (ky >= 0) & (ky < self.nby)
-        return np.where(ok, kx * self.nby + ky, self.outside)
+        kx *= self.nby
+        kx += ky
+        kx[~ok] = self.outside
+        return kx
+
+    def correct_in_place(self, points, upper):
+        """Correct ``points`` [shape=(..., 3)] in place; returns the hit mask."""
+        px, py, pz = points[..., 0], points[..., 1], points[..., 2]
+        t = np.take(self.table, self.rows(px, py), axis=0)
+        above = (px - t[..., 0]) * t[..., 3]
+        above += (py - t[..., 1]) * t[..., 4]
+        above += (pz - t[..., 2]) * t[..., 5]
+        hit = above > 0 if upper else above < 0
+        np.copyto(points, t[..., :3], where=hit[..., None])
+        return hit
 
     def correct_xyz(self, px, py, pz, upper):
         """Corrected coordinates (three arrays) and the hit mask, for coordinate arrays of one shape."""
-        r = self.rows(px, py)
-        cx, cy, cz, nx, ny, nz = (np.take(c, r) for c in self.columns)
-        above = (px - cx) * nx
-        above += (py - cy) * ny
-        above += (pz - cz) * nz
-        hit = above > 0 if upper else above < 0
-        return np.where(hit, cx, px), np.where(hit, cy, py), np.where(hit, cz, pz), hit
+        pts = np.stack([px, py, pz], axis=-1)
+        hit = self.correct_in_place(pts, upper)
+        return pts[..., 0], pts[..., 1], pts[..., 2], hit
 
     def correct(self, points, upper):
         """Corrected points and the hit mask for ``points`` [shape=(..., 3)]."""
@@ -293,6 +306,24 @@ def _nearest_correct(points, xs, ys, z, upper):
 # --------------------------------------------------------------------------------------------------
 
 
+def _index_parts(indices, min_run: int = 8):
+    """Split vertex indices into contiguous runs (as slices, for in-place views) and the rest."""
+    idx = np.asarray(indices)
+    if idx.size == 0:
+        return []
+    breaks = np.nonzero(np.diff(idx) != 1)[0] + 1
+    runs = np.split(idx, breaks)
+    parts, rest = [], []
+    for run in runs:
+        if len(run) >= min_run:
+            parts.append(slice(int(run[0]), int(run[-1]) + 1))
+        else:
+            rest.extend(run.tolist())
+    if rest:
+        parts.append(np.array(rest, dtype=np.intp))
+    return parts
+
+
 def resolve_collisions(model, shapes: Shapes, *, method: str = "grid") -> Shapes:
     """Move tongue vertices that passed through the palate or the jaw back onto the boundary.
 
@@ -313,26 +344,23 @@ def resolve_collisions(model, shapes: Shapes, *, method: str = "grid") -> Shapes
     pgrid = (model.palate_grid_x, model.palate_grid_y, model.palate_grid_z)
     jgrid = (model.jaw_grid_x, model.jaw_grid_y, model.jaw_grid_z)
     if method == "grid":
-        # Palate: fixed, tested directly.
-        sub = verts[:, pi]
-        x, y, z, _ = _lookup(*pgrid).correct_xyz(sub[..., 0], sub[..., 1], sub[..., 2], True)
-        verts[:, pi, 0], verts[:, pi, 1], verts[:, pi, 2] = x, y, z
-        # Jaw: into the jaw's rest frame (R^T (p - t)), test and correct, and back (R q + t).
-        sub = verts[:, ji]
-        dx = sub[..., 0] - t[:, 0, None]
-        dy = sub[..., 1] - t[:, 1, None]
-        dz = sub[..., 2] - t[:, 2, None]
-        rr = [[r[:, i, j, None] for j in range(3)] for i in range(3)]
-        lx = dx * rr[0][0] + dy * rr[1][0] + dz * rr[2][0]
-        ly = dx * rr[0][1] + dy * rr[1][1] + dz * rr[2][1]
-        lz = dx * rr[0][2] + dy * rr[1][2] + dz * rr[2][2]
-        qx, qy, qz, hit = _lookup(*jgrid).correct_xyz(lx, ly, lz, False)
-        bx = qx * rr[0][0] + qy * rr[0][1] + qz * rr[0][2] + t[:, 0, None]
-        by = qx * rr[1][0] + qy * rr[1][1] + qz * rr[1][2] + t[:, 1, None]
-        bz = qx * rr[2][0] + qy * rr[2][1] + qz * rr[2][2] + t[:, 2, None]
-        verts[:, ji, 0] = np.where(hit, bx, sub[..., 0])
-        verts[:, ji, 1] = np.where(hit, by, sub[..., 1])
-        verts[:, ji, 2] = np.where(hit, bz, sub[..., 2])
+        palate, jaw = _lookup(*pgrid), _lookup(*jgrid)
+        for part in _index_parts(pi):  # contiguous runs are corrected in place, in views
+            sub = verts[:, part] if isinstance(part, slice) else np.take(verts, part, axis=1)
+            palate.correct_in_place(sub, True)
+            if not isinstance(part, slice):
+                verts[:, part] = sub
+        # Jaw: into the jaw's rest frame (R^T (p - t)), test and correct there, and back (R q + t).
+        rt = np.swapaxes(r, 1, 2)
+        for part in _index_parts(ji):
+            sub = verts[:, part] if isinstance(part, slice) else np.take(verts, part, axis=1)
+            local = np.matmul(sub - t[:, None, :], r)
+            hit = jaw.correct_in_place(local, False)
+            back = np.matmul(local, rt)
+            back += t[:, None, :]
+            np.copyto(sub, back, where=hit[..., None])
+            if not isinstance(part, slice):
+                verts[:, part] = sub
     else:
         correct = methods[method]
         fixed, _ = correct(verts[:, pi], *pgrid, True)

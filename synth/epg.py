@@ -4,8 +4,9 @@
 columns 2-7) to row 8 (back of the hard palate, 8 electrodes); column 1 is the speaker's left.
 An electrode is **in contact** when the tongue surface point closest to it (the nearest tongue
 vertex of the upper surface, if within ``REACH_MM`` = 3.5 mm, about half the tongue mesh's vertex
-spacing plus a margin) touches or has passed the palate surface: its vertical gap to the
-triangulated boundary ``B_p`` is at most ``tolerance_mm`` (the model file's
+spacing plus a margin) touches or has passed the palate surface: its gap to the
+boundary ``B_p`` (measured as in the detection test of section 4.1.2: the dot product of the
+vector from the nearest grid corner with the cell normal) is at most ``tolerance_mm`` (the model file's
 ``epg_contact_tolerance_mm``, 0.5 mm by default: corrected vertices lie on the boundary, and a vertex
 within half a millimetre of it presses the electrode through the tongue's soft surface).
 
@@ -117,20 +118,30 @@ def virtual_epg(model, shapes: Shapes, *, tolerance_mm: float | None = None,
     else:
         cand = electrode_candidates(model)  # (62, K)
     n = verts.shape[0]
-    k = cand.shape[1]
-    flat = cand.reshape(-1)
-    # All candidates of all electrodes in one gather per frame block: (n, 62, K) distances.
-    sub = verts[:, flat].astype(np.float32).reshape(n, N_ELECTRODES, k, 3)
-    sub -= np.asarray(model.electrodes, np.float32)[None, :, None, :]
-    d2 = np.einsum("nekc,nekc->nek", sub, sub)
-    best = np.argmin(d2, axis=2)
-    best_d2 = np.take_along_axis(d2, best[..., None], axis=2)[..., 0]
-    best_v = cand[np.arange(N_ELECTRODES)[None, :], best]
-    near = verts[np.arange(n)[:, None], best_v]
-    nx, ny, nz = near[..., 0], near[..., 1], near[..., 2]
-    h = surface_height(model.palate_grid_x, model.palate_grid_y, model.palate_grid_z, nx, ny)
-    gap = h - nz
-    contacts = (np.nan_to_num(gap, nan=np.inf) <= tol) & (best_d2 <= REACH_MM ** 2)
+    ex, ey, ez = (np.asarray(model.electrodes, np.float32)[:, c] for c in range(3))
+    X, Y, Z = (verts[:, :, c].astype(np.float32) for c in range(3))
+    best_d2 = np.full((n, N_ELECTRODES), np.inf, np.float32)
+    best_v = np.zeros((n, N_ELECTRODES), np.intp)
+    for k in range(cand.shape[1]):  # K candidates per electrode, all frames at once in each step
+        idx = cand[:, k]
+        d2 = np.square(X[:, idx] - ex)
+        d2 += np.square(Y[:, idx] - ey)
+        d2 += np.square(Z[:, idx] - ez)
+        better = d2 < best_d2
+        np.copyto(best_d2, d2, where=better)
+        np.copyto(best_v, idx, where=better)
+    flat = (np.arange(n)[:, None] * verts.shape[1] + best_v).reshape(-1)
+    near = verts.reshape(-1, 3)[flat]
+    # Touching or through: the dot product of the paper's detection test (section 4.1.2), i.e. the
+    # signed distance along the cell normal from the nearest grid corner, against the tolerance.
+    from synth.collision import _lookup
+
+    lookup = _lookup(model.palate_grid_x, model.palate_grid_y, model.palate_grid_z)
+    rows = lookup.rows(near[:, 0], near[:, 1])
+    t = lookup.table[rows]
+    above = np.einsum("ij,ij->i", near - t[:, :3], t[:, 3:]).reshape(n, N_ELECTRODES)
+    on_grid = (rows != lookup.outside).reshape(n, N_ELECTRODES)
+    contacts = on_grid & (above >= -tol) & (best_d2 <= REACH_MM ** 2)
     cog, lat = contact_indices(model, contacts)
     times = np.asarray(shapes.times_s, float) if shapes.times_s is not None else np.arange(n) / 100.0
     return EpgFrames(times_s=times, contacts=contacts, cog=cog, lat=lat)

@@ -1,0 +1,82 @@
+"""Throughput of the tongue model for one minute of speech (6,000 frames at 100 Hz).
+
+Prints ms/frame for deformation (Eq. 1), collision handling (grid method, section 4.1.2) and
+virtual EPG, each as a ratio to the paper's 10 ms/frame for collision handling, and the frames/s of
+all three together against the issue's target of 20,000 frames/s.
+
+    python benchmarks/bench_model.py [--frames 6000] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from synth.collision import resolve_collisions  # noqa: E402
+from synth.epg import virtual_epg  # noqa: E402
+from synth.model import deform, load_model  # noqa: E402
+
+PAPER_MS_PER_FRAME = 10.0
+TARGET_FRAMES_PER_S = 20_000
+
+
+def smooth_trajectories(n: int, seed: int = 7) -> np.ndarray:
+    """Speech-like activations: smoothed random targets every ~120 ms, within the parameter ranges."""
+    rng = np.random.default_rng(seed)
+    knots = np.arange(0, n + 12, 12)
+    values = rng.uniform(-1, 1, (len(knots), 6))
+    values[:, 0] = np.abs(values[:, 0]) * 0.8
+    values[:, 4] = np.clip(values[:, 4], -1, 0.18)
+    t = np.arange(n)
+    return np.column_stack([np.interp(t, knots, values[:, g]) for g in range(6)])
+
+
+def best_of(repeats, fn):
+    """Best wall-clock time of ``repeats`` runs (and the CPU time of that run), and the result."""
+    best = (float("inf"), float("inf"))
+    for _ in range(repeats):
+        start, cpu = time.perf_counter(), time.process_time()
+        out = fn()
+        wall, used = time.perf_counter() - start, time.process_time() - cpu
+        best = min(best, (wall, used))
+    return best, out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=6000)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args(argv)
+    model = load_model()
+    acts = smooth_trajectories(args.frames)
+    virtual_epg(model, resolve_collisions(model, deform(model, acts[:10])))  # warm caches
+    t_def, planned = best_of(args.repeats, lambda: deform(model, acts))
+    t_col, shapes = best_of(args.repeats, lambda: resolve_collisions(model, planned))
+    t_epg, epg = best_of(args.repeats, lambda: virtual_epg(model, shapes))
+    n = args.frames
+    print(f"{n} frames ({n / 100:.0f} s of speech at 100 Hz), best of {args.repeats} runs "
+          f"(wall clock; CPU time in brackets, which a busy machine inflates less)")
+    total = cpu_total = 0.0
+    for name, (t, cpu) in (("deformation (Eq. 1)", t_def), ("collision (grid)", t_col), ("virtual EPG", t_epg)):
+        ms = 1000 * t / n
+        total += t
+        cpu_total += cpu
+        print(f"  {name:<22} {ms:8.4f} ms/frame ({1000 * cpu / n:.4f})  {n / t:9.0f} frames/s  "
+              f"{PAPER_MS_PER_FRAME / ms:6.0f}x faster than the paper's {PAPER_MS_PER_FRAME:g} ms/frame")
+    fps = n / total
+    print(f"  {'all three':<22} {1000 * total / n:8.4f} ms/frame ({1000 * cpu_total / n:.4f})  {fps:9.0f} frames/s  "
+          f"(CPU {n / cpu_total:.0f} frames/s; target {TARGET_FRAMES_PER_S}: "
+          f"{'met' if fps >= TARGET_FRAMES_PER_S else 'NOT met'})")
+    print(f"  contacts in {np.mean(epg.contacts.any(axis=1)):.0%} of the frames, "
+          f"{np.mean(np.any(shapes.vertices != planned.vertices, axis=(1, 2))):.0%} of the frames corrected")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
