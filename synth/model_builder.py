@@ -616,7 +616,7 @@ def build_electrodes():
 # --------------------------------------------------------------------------------------------------
 
 
-SETTLE_CLEARANCE_MM = 0.3
+SETTLE_CLEARANCE_MM = 0.05
 """Vertical clearance left between the settled tongue tip and the lower incisors' boundary."""
 
 
