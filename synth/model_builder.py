@@ -551,21 +551,43 @@ def build_jaw_mesh():
     v1, f1 = _grid_mesh(np.stack([gx, gy, gz], -1))
     inside = (delta > -LOWER_TEETH_WIDTH).reshape(-1)
     f1 = f1[inside[f1].all(axis=1)]
-    # Outer face of the lower teeth and the mandible's body down to its lower border.
+    # Outer face of the lower teeth and the mandible's body down to its lower border, the border
+    # itself, and the chin (the front bulges forwards below the teeth).
     x, y, nx, ny = _arch_curve(LOWER_LINGUAL_FRONT_X, LOWER_LINGUAL_HALF_WIDTH, LOWER_TEETH_WIDTH, 61)
     _, _, cosang = _arch_coordinates(x - LOWER_TEETH_WIDTH * nx, y - LOWER_TEETH_WIDTH * ny,
                                      LOWER_LINGUAL_FRONT_X, LOWER_LINGUAL_HALF_WIDTH)
     ztop = lower_occlusal_height(x, cosang)
-    heights = np.array([0.0, -0.6, -8.0, -14.0, -26.0, -34.0])
-    outward = np.array([0.0, 0.4, 0.8, 2.5, 4.0, 2.0])
-    wall = np.stack([np.stack([x + outward[k] * nx, y + outward[k] * ny, ztop + heights[k]], -1)
-                     for k in range(len(heights))], axis=1)
+    heights = np.array([0.0, -0.6, -8.0, -14.0, -22.0, -29.0, -33.0, -34.5, -34.5])
+    outward = np.array([0.0, 0.4, 0.8, 2.0, 3.5, 4.0, 2.5, 0.0, -9.0])
+    chin = np.array([0.0, 0.0, 0.0, 1.0, 3.0, 3.5, 2.5, 1.0, 0.0])
+    front = cosang ** 4
+    wall = np.stack([np.stack([x + (outward[k] + chin[k] * front) * nx, y + (outward[k] + chin[k] * front) * ny,
+                               ztop + heights[k]], -1) for k in range(len(heights))], axis=1)
     v2, f2 = _grid_mesh(wall)
-    verts = np.concatenate([v1, v2])
-    faces = np.concatenate([f1, f2 + len(v1)])
+    # Rami: a plate on each side from behind the molars up to the condyle at the hinge.
+    u = np.linspace(0.0, 1.0, 12)[:, None]
+    w = np.linspace(0.0, 1.0, 10)[None, :]
+    hinge_x, hinge_z = JAW_HINGE[0], JAW_HINGE[2]
+    plates, plate_faces = [], []
+    for side in (-1.0, 1.0):
+        bottom = np.stack(np.broadcast_arrays(40 + 38 * u, side * (29 + 15 * u), -34.0 + 6 * u), -1)
+        top = np.stack(np.broadcast_arrays(48 + (hinge_x - 48) * u, side * (29 + 17 * u),
+                                           -1.0 + (hinge_z - 3.0 + 1.0) * u ** 0.7 - 6 * np.sin(np.pi * u) * u), -1)
+        pts = bottom[:, 0, None, :] * (1 - w[..., None]) + top[:, 0, None, :] * w[..., None]
+        pv, pf = _grid_mesh(pts)
+        plates.append(pv)
+        plate_faces.append(pf)
+    verts = np.concatenate([v1, v2] + plates)
+    faces = [f1, f2 + len(v1)]
+    offset = len(v1) + len(v2)
+    for pv, pf in zip(plates, plate_faces):
+        faces.append(pf + offset)
+        offset += len(pv)
+    faces = np.concatenate(faces)
     teeth1 = ((delta <= 0) & (gx <= LAST_MOLAR_X + 1)).reshape(-1)
     teeth2 = np.broadcast_to(heights > -8.5, wall.shape[:2]).reshape(-1)
-    return _compact(verts, faces, np.concatenate([teeth1, teeth2]))
+    teeth3 = np.zeros(sum(len(p) for p in plates), bool)
+    return _compact(verts, faces, np.concatenate([teeth1, teeth2, teeth3]))
 
 
 def _compact(verts, faces, teeth):
