@@ -3,7 +3,7 @@
 62 electrodes of a Reading palate lie on the model's palate surface: row 1 (alveolar, 6 electrodes,
 columns 2-7) to row 8 (back of the hard palate, 8 electrodes); column 1 is the speaker's left.
 An electrode is **in contact** when the tongue surface point closest to it (the nearest tongue
-vertex of the upper surface, if within ``REACH_MM`` = 3.5 mm, about half the tongue mesh's vertex
+vertex of the upper surface, if within ``REACH_MM`` = 5 mm, about the tongue mesh's vertex
 spacing plus a margin) touches or has passed the palate surface: its gap to the
 boundary ``B_p`` (measured as in the detection test of section 4.1.2: the dot product of the
 vector from the nearest grid corner with the cell normal) is at most ``tolerance_mm`` (the model file's
@@ -28,10 +28,10 @@ from synth.types import EpgFrames, Shapes
 
 DEFAULT_TOLERANCE_MM = 0.5
 CANDIDATE_GAP_MM = 2.0
-REACH_MM = 3.5
+REACH_MM = 5.0
 """An electrode whose nearest tongue vertex is farther than this is not covered by the tongue."""
 N_ELECTRODES = 62
-CANDIDATE_SAMPLES = 3000
+CANDIDATE_SAMPLES = 12000
 
 
 def _upper_surface(model) -> np.ndarray:

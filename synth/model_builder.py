@@ -237,6 +237,17 @@ def _outline_height_at(x, poly):
     return float(np.interp(x, front[order, 0], front[order, 1]))
 
 
+def _contour_exponent(plane):
+    """Super-ellipse exponent of a gridplane's upper contour: 2 (half ellipse) in the pharynx and
+    the back, 3.2 in the oral planes 12-18, easing to 2.6 at the tip."""
+    return float(np.interp(plane, [9, 12, 18, 20], [2.0, 3.2, 3.2, 2.6]))
+
+
+def _spow(c, exponent):
+    """Signed power of a cosine or sine for the super-ellipse ``|c|^(2/n) sign(c)``."""
+    return math.copysign(abs(c) ** (2.0 / exponent), c)
+
+
 def build_tongue():
     """Rest vertices [shape=(420, 3)], plane index per vertex, lateral fraction (-1 left .. +1 right),
     underside flag, and the faces [shape=(F, 3)]."""
@@ -252,16 +263,18 @@ def build_tongue():
         for j, f in enumerate(phi):
             verts.append([x_o + _AXIAL_DEPTH[k] * math.cos(f), _AXIAL_HALF_WIDTH[k] * math.sin(f), z])
             plane_of.append(k + 1), lateral.append(math.sin(f)), under.append(False)
-    # Planes 6-15: polar planes through the grid centre C.
+    # Planes 6-15: polar planes through the grid centre C. In the oral planes the contour is a
+    # super-ellipse (exponent up to 3.2): the tongue's sides stand higher against the teeth.
     for k in range(10):
+        ex = _contour_exponent(k + 6)
         ang = math.radians(_POLAR_ANGLE_DEG[k])
         u = np.array([math.cos(ang), math.sin(ang)])
         r_top = _ray_hit(GRID_CENTRE, u, poly)
         h = _POLAR_HEIGHT[k]
         base = GRID_CENTRE + (r_top - h) * u
         for j, f in enumerate(phi):
-            p = base + h * math.cos(f) * u
-            verts.append([p[0], _POLAR_HALF_WIDTH[k] * math.sin(f), p[1]])
+            p = base + h * _spow(math.cos(f), ex) * u
+            verts.append([p[0], _POLAR_HALF_WIDTH[k] * _spow(math.sin(f), ex), p[1]])
             plane_of.append(k + 6), lateral.append(math.sin(f)), under.append(False)
     # Planes 16-20: frontal (vertical) planes; upper half ellipse + flatter underside.
     psi = np.linspace(math.pi / 2, -math.pi / 2, N_UNDER + 2)[1:-1]
@@ -272,8 +285,9 @@ def build_tongue():
         h = z_top - zb
         w = _FRONT_HALF_WIDTH[k]
         rounding = 1.8 * (k + 1) / 5.0  # the tip is rounded: edges lie a little behind the midline
+        ex = _contour_exponent(k + 16)
         for f in phi:
-            verts.append([x0 + rounding * (1 - math.cos(f)), w * math.sin(f), zb + h * math.cos(f)])
+            verts.append([x0 + rounding * (1 - math.cos(f)), w * _spow(math.sin(f), ex), zb + h * _spow(math.cos(f), ex)])
             plane_of.append(k + 16), lateral.append(math.sin(f)), under.append(False)
         for g in psi:
             verts.append([x0 + rounding * (1 - math.cos(g)) + 0.6 * rounding * math.cos(g), w * math.sin(g),
@@ -421,9 +435,9 @@ def build_parameters(rest, plane, lateral, under):
 
     # TD: velar arching, up and back towards the velum; grooving decreases with TD (midline more).
     alpha_td = math.radians(72.0)
-    td = 13.0 * np.array([math.cos(alpha_td), 0.0, math.sin(alpha_td)])
+    td = 14.0 * np.array([math.cos(alpha_td), 0.0, math.sin(alpha_td)])
     directions[2] = td
-    weights[2] = np.exp(-0.5 * ((planef - 12.0) / 2.6) ** 2) * (0.72 + 0.28 * mid)
+    weights[2] = np.exp(-0.5 * ((planef - 12.5) / 3.0) ** 2) * (0.8 + 0.2 * mid)
     weights[2] *= np.where(under, 0.3, 1.0)
     p_td = vertex_on_top(12)
     pairs["TD"] = [{"part": "velar dorsum", "prototype": p_td.tolist(), "target": (p_td + td).tolist()}]
@@ -445,7 +459,9 @@ def build_parameters(rest, plane, lateral, under):
     dw = 4.0
     side = np.sign(lateral)
     directions[4 + 1] = np.stack([np.zeros(n), side * dw, np.zeros(n)], axis=1)
-    weights[5] = _smoothstep((planef - 8.0) / 6.0) * np.abs(lateral) ** 1.5
+    plane_width = np.array([np.abs(rest[plane == p, 1]).max() for p in plane])
+    reach = np.clip(np.abs(rest[:, 1]) / np.maximum(plane_width, 9.0), 0.0, 1.0)  # mm-based near the tip
+    weights[5] = _smoothstep((planef - 8.0) / 6.0) * reach ** 1.3
     edge = plane_start(17)
     pairs["TW"] = [{"part": "left blade edge", "prototype": rest[edge].tolist(),
                     "target": (rest[edge] + np.array([0.0, -dw, 0.0])).tolist()}]
@@ -600,7 +616,7 @@ def _compact(verts, faces, teeth):
 # --------------------------------------------------------------------------------------------------
 # EPG electrodes (Reading palate: 8 rows, row 1 with 6 electrodes, rows 2-8 with 8)
 
-EPG_ROW_X = np.array([8.0, 11.0, 14.5, 18.5, 23.0, 28.0, 33.5, 39.0])
+EPG_ROW_X = np.array([8.0, 11.5, 15.5, 20.0, 25.0, 30.5, 36.0, 41.5])
 EPG_GUM_MARGIN_MM = 1.2
 
 

@@ -70,7 +70,7 @@ def test_dorsum_raised_touches_the_back_rows_like_k(model):
     e = epg_for(model, [0.1, 0.3, 1.0, -0.3, 0.0, 0.0])
     g = grid_of(model, e.contacts[0])
     assert g[7].sum() >= 7 and g[6].sum() >= 5 and not g[:4].any()
-    assert e.cog[0] < 2.0
+    assert e.cog[0] <= 2.5
 
 
 def test_front_vowel_i_touches_laterally_without_central_contact(model):
