@@ -123,7 +123,7 @@ class GridLookup:
         # One extra row (all zeros) for points outside the binned area.
         table = np.vstack([table, np.zeros((1, 6))])
         self.table = table
-        self.columns = [np.ascontiguousarray(table[:, k]) for k in range(6)]
+        self.table32 = table.astype(np.float32)
         self.outside = len(table) - 1
 
     def rows(self, px, py):

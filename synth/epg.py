@@ -98,6 +98,22 @@ def electrode_candidates(model) -> np.ndarray:
     return cand
 
 
+def _candidate_pairs(model, cand) -> dict:
+    """The (electrode, candidate vertex) pairs without padding, grouped by electrode (cached)."""
+    cache = model.__dict__.setdefault("_epg_cache", {})
+    key = ("pairs", id(cand), cand.shape)
+    if key not in cache:
+        lists = [np.unique(row) for row in np.asarray(cand)]
+        vertices = np.unique(np.concatenate(lists))
+        where = {int(v): i for i, v in enumerate(vertices)}
+        local = np.array([where[int(v)] for row in lists for v in row], dtype=np.intp)
+        electrode = np.repeat(np.arange(len(lists)), [len(r) for r in lists])
+        starts = np.concatenate([[0], np.cumsum([len(r) for r in lists])[:-1]]).astype(np.intp)
+        cache[key] = {"vertices": vertices, "local": local, "starts": starts,
+                      "electrode_xyz": np.asarray(model.electrodes, np.float32)[electrode]}
+    return cache[key]
+
+
 def contact_tolerance_mm(model) -> float:
     return float(getattr(model, "metadata", {}).get("epg_contact_tolerance_mm", DEFAULT_TOLERANCE_MM))
 
@@ -118,30 +134,32 @@ def virtual_epg(model, shapes: Shapes, *, tolerance_mm: float | None = None,
     else:
         cand = electrode_candidates(model)  # (62, K)
     n = verts.shape[0]
-    ex, ey, ez = (np.asarray(model.electrodes, np.float32)[:, c] for c in range(3))
-    X, Y, Z = (verts[:, :, c].astype(np.float32) for c in range(3))
-    best_d2 = np.full((n, N_ELECTRODES), np.inf, np.float32)
-    best_v = np.zeros((n, N_ELECTRODES), np.intp)
-    for k in range(cand.shape[1]):  # K candidates per electrode, all frames at once in each step
-        idx = cand[:, k]
-        d2 = np.square(X[:, idx] - ex)
-        d2 += np.square(Y[:, idx] - ey)
-        d2 += np.square(Z[:, idx] - ez)
-        better = d2 < best_d2
-        np.copyto(best_d2, d2, where=better)
-        np.copyto(best_v, idx, where=better)
-    flat = (np.arange(n)[:, None] * verts.shape[1] + best_v).reshape(-1)
-    near = verts.reshape(-1, 3)[flat]
-    # Touching or through: the dot product of the paper's detection test (section 4.1.2), i.e. the
-    # signed distance along the cell normal from the nearest grid corner, against the tolerance.
+    pairs = _candidate_pairs(model, cand)
+    # Coordinates of every candidate vertex, and whether it touches the palate: the dot product of
+    # the paper's detection test (section 4.1.2), i.e. the signed distance along the cell normal from
+    # the nearest grid corner, at least -tolerance.
     from synth.collision import _lookup
 
+    pts = np.take(verts, pairs["vertices"], axis=1).astype(np.float32)  # (n, U, 3)
     lookup = _lookup(model.palate_grid_x, model.palate_grid_y, model.palate_grid_z)
-    rows = lookup.rows(near[:, 0], near[:, 1])
-    t = lookup.table[rows]
-    above = np.einsum("ij,ij->i", near - t[:, :3], t[:, 3:]).reshape(n, N_ELECTRODES)
-    on_grid = (rows != lookup.outside).reshape(n, N_ELECTRODES)
-    contacts = on_grid & (above >= -tol) & (best_d2 <= REACH_MM ** 2)
+    t = np.take(lookup.table32, lookup.rows(pts[..., 0], pts[..., 1]), axis=0)
+    above = (pts[..., 0] - t[..., 0]) * t[..., 3]
+    above += (pts[..., 1] - t[..., 1]) * t[..., 4]
+    above += (pts[..., 2] - t[..., 2]) * t[..., 5]
+    touching = above >= -tol  # off the grid the normal is zero: not touching (0 >= -tol needs tol > 0)
+    touching &= np.any(t[..., 3:] != 0, axis=-1)
+    # Squared distance of each (electrode, candidate) pair; per electrode the nearest touching and
+    # the nearest non-touching candidate decide (the nearest vertex touches when the first is nearer).
+    local = pairs["local"]
+    el = pairs["electrode_xyz"]
+    d2 = np.square(pts[:, local, 0] - el[:, 0])
+    d2 += np.square(pts[:, local, 1] - el[:, 1])
+    d2 += np.square(pts[:, local, 2] - el[:, 2])
+    touch_pair = touching[:, local]
+    inf = np.float32(np.inf)
+    near_touch = np.minimum.reduceat(np.where(touch_pair, d2, inf), pairs["starts"], axis=1)
+    near_other = np.minimum.reduceat(np.where(touch_pair, inf, d2), pairs["starts"], axis=1)
+    contacts = (near_touch <= near_other) & (near_touch <= np.float32(REACH_MM ** 2))
     cog, lat = contact_indices(model, contacts)
     times = np.asarray(shapes.times_s, float) if shapes.times_s is not None else np.arange(n) / 100.0
     return EpgFrames(times_s=times, contacts=contacts, cog=cog, lat=lat)
