@@ -840,11 +840,11 @@ def _cached(parse, name: str, path: str | os.PathLike | None):
         stat = resolved.stat()
     except OSError as exc:
         raise IntraoralError(f"{resolved}: cannot read rule file: {exc.strerror}") from None
-    return _parse_cached(parse, str(resolved), stat.st_mtime_ns, stat.st_size)
+    return _parse_cached(parse, str(resolved), (stat.st_ino, stat.st_mtime_ns, stat.st_ctime_ns, stat.st_size))
 
 
 @lru_cache(maxsize=32)
-def _parse_cached(parse, path: str, _mtime_ns: int, _size: int):
+def _parse_cached(parse, path: str, _version: tuple):
     return parse(Path(path), _read(Path(path)))
 
 
@@ -963,6 +963,7 @@ def rewrite_targets(path: str | os.PathLike | None,
     new_text = "\n".join(lines)
     parse_target_rules(target_path, new_text)
     write_text_atomic(target_path, new_text)
+    _parse_cached.cache_clear()  # even within one timestamp tick, the next load sees the new values
 
 
 def _checked_values(path: Path, phone: str, parameter: str, values) -> str:

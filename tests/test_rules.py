@@ -170,3 +170,12 @@ def test_every_parameter_name_is_known_to_the_parser(tmp_path):
     lines = ["phone *"] + [f"  {p} 0.1" for p in PARAMETERS]
     rules = parse_target_rules(tmp_path / "t.rules", "\n".join(lines))
     assert set(rules.blocks[0].targets) == set(PARAMETERS)
+
+
+def test_rapid_rewrites_of_equal_size_are_all_seen(tmp_path):
+    path = tmp_path / "targets.rules"
+    path.write_text(rule_file("targets.rules").read_text(encoding="utf-8"), encoding="utf-8")
+    for value in (0.81, 0.82, 0.83, 0.84):  # same text length each time, written within microseconds
+        rewrite_targets(path, {"s": {"TT": (value, 0.6)}})
+        assert load_target_rules(path).blocks[0] is not None
+        assert target_table(path)["s"]["TT"] == (value, 0.6)
