@@ -341,7 +341,12 @@ class Header:
 
 
 def _match_side(elements: Sequence[Element], stream: Sequence, position: int, step: int) -> bool:
-    """Match context elements outward from ``position``; phone elements skip word boundaries."""
+    """Match context elements outward from ``position``: each element matches the next token.
+
+    A phone element matches only the neighbouring phone in the same word (write ``|`` to reach across
+    a word boundary: ``_ | [vowel]``); ``|`` matches a word boundary, a pause or an utterance edge;
+    ``||`` only a pause or an utterance edge.
+    """
     i = position + step
     n = len(stream)
     for element in elements:
@@ -353,9 +358,8 @@ def _match_side(elements: Sequence[Element], stream: Sequence, position: int, st
                 i += step
                 continue
             return False
-        while 0 <= i < n and stream[i] == WORD_BOUNDARY:
-            i += step
-        if not (0 <= i < n) or _is_phrase_boundary(stream[i]) or not element.matches(stream[i]):
+        if not (0 <= i < n) or stream[i] == WORD_BOUNDARY or _is_phrase_boundary(stream[i]) \
+                or not element.matches(stream[i]):
             return False
         i += step
     return True

@@ -93,6 +93,12 @@ def test_contexts_features_boundaries_and_conditions_match_as_documented(tmp_pat
     assert names(s, 4) == {"before-back", "word-initial"}  # s before ʊ, first in its word
     assert names(s, 5) == {"phrase-end"}                   # ʊ before the phrase end
     assert names(stream_of("ɑː", "k"), 2) == {"phrase-end"}  # ɑː is long: no after-short
+    # a phone element does not reach across a word boundary; '|' in the context does
+    assert "after-short" not in names(stream_of("a", "|", "k"), 3)
+    assert "before-back" not in names(stream_of("s", "|", "ʊ"), 1)
+    across = parse_duration_rules(path, RULES_TEXT + "rule across s / _ | [back rounded] factor 2\n")
+    assert "across" in {r.ref.name for r in across.factors_for(stream_of("s", "|", "ʊ"), 1)}
+    assert "across" not in {r.ref.name for r in across.factors_for(stream_of("s", "ʊ"), 1)}
     unstressed = [PHRASE_BOUNDARY, slot("a", stress=0), PHRASE_BOUNDARY, slot("a", stress=1)]
     assert names(unstressed, 1) == {"unstressed", "phrase-end"}
     # last matching inherent rule wins: general first, then refinements
