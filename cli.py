@@ -111,6 +111,8 @@ def register_timing(sub, parent) -> None:
     add_text_arguments(p)
     p.add_argument("--format", choices=("json", "textgrid", "textgrid-short", "pho"), default="json")
     p.add_argument("-o", "--output", metavar="FILE", help="write to FILE instead of standard output")
+    p.add_argument("--explain", action="store_true",
+                   help="print each phone's duration with the rules that made it instead of the timeline")
     rate_and_rules(p)
     p.set_defaults(run=run_timeline)
 
@@ -119,6 +121,8 @@ def register_timing(sub, parent) -> None:
     add_text_arguments(p, required=False)
     p.add_argument("--timing", metavar="FILE", help="phone timing (.json, .TextGrid, .pho) instead of text")
     p.add_argument("-o", "--output", metavar="FILE", help="FILE.csv, .json or .npz (default: CSV on standard output)")
+    p.add_argument("--explain", action="store_true",
+                   help="print every target knot (phone, parameter, time, value, rule) instead of the frames")
     rate_and_rules(p)
     p.set_defaults(run=run_trajectories)
 
@@ -186,6 +190,19 @@ def run_timeline(args) -> int:
     from synth.formats import timeline_to_text
 
     use_rules_folder(args)
+    if args.explain:
+        from synth.frontend import analyse
+        from synth.timing import check_rate, explain_durations
+
+        check_rate(args.rate)
+        items = explain_durations(analyse(read_text_argument(args), user_lexicons=args.lexicon), rate=args.rate)
+        rows = ["phone  ms      inherent minimum  rule / factors"]
+        for d in items:
+            factors = "; ".join(f"x{f:g} {r}" for r, f in d.factors)
+            rows.append(f"{d.phone:<6} {d.duration_ms:7.1f} {d.inherent_ms:6.0f} {d.minimum_ms:7.0f}   {d.rule}"
+                        + (f"; {factors}" if factors else ""))
+        emit(args, "\n".join(rows) + "\n")
+        return 0
     timeline = timeline_from_args(args)
     emit(args, timeline_to_text(timeline, args.format))
     return 0
@@ -200,6 +217,14 @@ def run_trajectories(args) -> int:
 
         check_writable(args.output)
     traj = trajectories_with_warnings(timeline_from_args(args))
+    if args.explain:
+        rows = ["phone symbol parameter kind    time_s   value  target  resist  rule"]
+        for k in traj.provenance:
+            target = "-" if k["target"] is None else f"{k['target']:.3f}"
+            rows.append(f"{k['phone']:>5} {k['symbol']:<6} {k['parameter']:<9} {k['kind']:<7} {k['time_s']:7.3f} "
+                        f"{k['value']:7.3f} {target:>7} {k['resistance']:6.2f}  {k['rule']}")
+        emit(args, "\n".join(rows) + "\n")
+        return 0
     if args.output:
         write_trajectories(traj, args.output)
         info(args, f"wrote {traj.n_frames} frames ({traj.times_s[-1]:.2f} s) to {args.output}")

@@ -165,3 +165,31 @@ def test_rules_check_reports_the_shipped_files():
     assert result.returncode == 0
     assert [ln.split(":")[0].rsplit("/", 1)[-1] for ln in result.stdout.splitlines()] == \
            ["durations.rules", "targets.rules", "lags.rules"]
+
+
+def test_timeline_explain_lists_every_phone_with_its_rules():
+    result = run_cli("timeline", "tack", "--explain")
+    assert result.returncode == 0, result.stderr
+    rows = result.stdout.splitlines()[1:]
+    assert [r.split()[0] for r in rows] == ["_", "t", "a", "kː", "_"]
+    assert "long-consonant" in rows[3] and "phrase-final" in rows[3] and "durations.rules:" in rows[3]
+
+
+def test_trajectories_explain_lists_the_knots_with_rules():
+    result = run_cli("trajectories", "asa", "--explain")
+    assert result.returncode == 0, result.stderr
+    rows = [r.split() for r in result.stdout.splitlines()[1:]]
+    s_tt = [r for r in rows if r[1] == "s" and r[2] == "TT"]
+    assert [r[3] for r in s_tt] == ["onset", "offset"] and float(s_tt[1][5]) < float(s_tt[0][5])
+    assert len(rows) == 6 * (2 * 5 + 1)  # edge pause, three phones, edge pause
+
+
+def test_text_file_input_and_byte_identical_repeat_runs(tmp_path):
+    text = tmp_path / "in.txt"
+    text.write_text("Sju sjösjuka sjömän.\n", encoding="utf-8")
+    outs = []
+    for name in ("a.json", "b.json"):
+        out = tmp_path / name
+        assert run_cli("trajectories", "--text-file", str(text), "-o", str(out)).returncode == 0
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1] and len(outs[0]) > 10000
