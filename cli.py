@@ -305,7 +305,85 @@ def register_model(sub, parent) -> None:
 
 
 def register_fit(sub, parent) -> None:
-    return None
+    fit = sub.add_parser("fit", parents=[parent], help="fit the model: EPG tuning of targets, LCA weight extraction")
+    fit_sub = fit.add_subparsers(dest="fit_command", metavar="WHAT")
+
+    p = fit_sub.add_parser("lca", parents=[parent],
+                           help="extract weights from a corpus of shapes and activations (ordered LCA, Eq. 2)")
+    p.add_argument("corpus", metavar="CORPUS.npz",
+                   help="arrays shapes (n,420,3) mm, activations (n,6); optional reference, directions")
+    p.add_argument("-o", "--output", metavar="FILE.npz", required=True, help="weights file to write")
+    p.add_argument("--model", metavar="FILE", help="model file for reference shape and directions "
+                   "(default: the shipped speaker)")
+    p.set_defaults(run=run_fit_lca)
+
+    p = fit_sub.add_parser("epg", parents=[parent],
+                           help="tune consonant targets against a natural EPG pattern (paper section 6)")
+    p.add_argument("--phones", default="t,d,n,s,l,k", help="comma-separated consonants (default t,d,n,s,l,k)")
+    p.add_argument("--reference", metavar="FILE", default=None,
+                   help="natural EPG patterns (default ../shared/reference/epg_mocha_msak0.tsv beside the repo)")
+    p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
+    p.add_argument("--vowel", default="a", help="context vowel of the /VCV/ unit (default a)")
+    p.add_argument("--no-classes", action="store_true",
+                   help="minimise the electrode error alone, without keeping each phone's contact class")
+    p.add_argument("--quick", action="store_true",
+                   help="a lighter search (3 values per parameter from step 0.4 down to 0.05) for quick looks")
+    p.add_argument("--write", action="store_true", help="write the tuned targets into the target rule file")
+    p.add_argument("-o", "--output", metavar="FILE.json", help="also write the report as JSON")
+    p.set_defaults(run=run_fit_epg)
+
+    fit.set_defaults(run=lambda args: _fit_usage(fit))
+
+    p = sub.add_parser("ema", parents=[parent], help="EMA coil tracks (CSV) -> parameter trajectories (section 7)")
+    p.add_argument("ema_file", metavar="FILE.csv", help="EMA CSV: '# rate_hz=R' line, then header with "
+                   "J_x,J_y,T1_x,T1_y,T2_x,T2_y,T3_x,T3_y (cm, relative to rest)")
+    p.add_argument("-o", "--output", metavar="FILE", required=True,
+                   help="trajectory file to write (.csv, .json or .npz)")
+    p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
+    p.add_argument("--mapping", choices=("lsq", "paper"), default="lsq",
+                   help="lsq: joint least squares over all tongue coils (default); paper: one coil per parameter")
+    p.add_argument("--tw0", type=float, default=None, help="TW = TW0 + k*TD: TW0 (default from ema module)")
+    p.add_argument("--tw-k", type=float, default=None, help="TW = TW0 + k*TD: k < 0 (default from ema module)")
+    p.set_defaults(run=run_ema)
+
+
+def _fit_usage(parser) -> int:
+    parser.print_help(sys.stderr)
+    return 2
+
+
+def _load_model_option(args):
+    from synth.model import load_model
+
+    return load_model(args.model) if getattr(args, "model", None) else load_model()
+
+
+def run_fit_lca(args) -> int:
+    from synth.lca import lca_from_corpus, write_weights
+    from synth.types import PARAMETERS
+
+    model = _load_model_option(args) if args.model else None
+    result = lca_from_corpus(args.corpus, model=model)
+    write_weights(args.output, result)
+    lines = ["parameter  explained  mean_weight  max_weight"]
+    for g, name in enumerate(PARAMETERS):
+        w = result.weights[g]
+        lines.append(f"{name:<9}  {100 * result.explained[g]:8.2f}%  {w.mean():11.4f}  {w.max():10.4f}")
+    lines.append(f"residual RMS {result.residual_rms_mm:.6f} mm; weights written to {args.output}")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
+def run_fit_epg(args) -> int:
+    from synth.tuning import run_tuning_command
+
+    return run_tuning_command(args)
+
+
+def run_ema(args) -> int:
+    from synth.ema import run_ema_command
+
+    return run_ema_command(args)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -313,7 +391,74 @@ def register_fit(sub, parent) -> None:
 
 
 def register_audio(sub, parent) -> None:
-    return None
+    p = sub.add_parser("audio", parents=[parent],
+                       help="Swedish text (or a timing file) -> speech audio (.wav or .flac)")
+    add_text_arguments(p, required=False)
+    p.add_argument("--timing", metavar="FILE",
+                   help="speak this timeline (.json, .TextGrid or .pho) with the formant voice instead of text")
+    p.add_argument("-o", "--output", metavar="OUT", required=True, help="output audio file: .wav or .flac")
+    p.add_argument("--voice", choices=("formant", "espeak"), default="formant",
+                   help="formant: the built-in Klatt-style voice (default); espeak: espeak-ng's own voice")
+    p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast; default 1)")
+    p.add_argument("--sample-rate", type=int, default=None, metavar="HZ",
+                   help="output sample rate in Hz (default 22050 for the formant voice, espeak's own for espeak)")
+    p.set_defaults(run=run_audio)
+
+
+def audio_for_arguments(args):
+    """(samples, rate, timeline) for the ``audio`` command's arguments: the same Timeline the
+    ``timeline`` command gives for the same text and options (analyse -> build_timeline)."""
+    import math
+
+    from synth.audio import DEFAULT_SAMPLE_RATE, formant_voice
+
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise IntraoralError(f"--rate must be a positive number, got {args.rate}")
+    if args.sample_rate is not None and not 8000 <= args.sample_rate <= 96000:
+        raise IntraoralError(f"--sample-rate {args.sample_rate}: expected a rate between 8000 and 96000 Hz")
+    if args.timing is not None:
+        if args.text is not None or args.text_file is not None:
+            raise IntraoralError("give either TEXT/--text-file or --timing, not both")
+        if args.voice != "formant":
+            raise IntraoralError("--timing works with the formant voice only (espeak makes its own timing)")
+        from synth.formats import read_timeline
+
+        timeline = read_timeline(args.timing)
+        rate = args.sample_rate or DEFAULT_SAMPLE_RATE
+        return formant_voice(timeline, sample_rate=rate), rate, timeline
+    text = read_text_argument(args)
+    if text is None:
+        raise IntraoralError("no text given: pass TEXT, '-' for standard input, --text-file FILE or --timing FILE")
+    if args.voice == "espeak":
+        from synth.espeak_voice import espeak_voice
+
+        samples, rate, timeline = espeak_voice(text)
+        if args.sample_rate is not None and args.sample_rate != rate:
+            from scipy.signal import resample_poly
+
+            divisor = math.gcd(args.sample_rate, rate)
+            samples = resample_poly(samples, args.sample_rate // divisor, rate // divisor).astype("float32")
+            rate = args.sample_rate
+        return samples, rate, timeline
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+
+    timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
+    rate = args.sample_rate or DEFAULT_SAMPLE_RATE
+    return formant_voice(timeline, sample_rate=rate), rate, timeline
+
+
+def run_audio(args) -> int:
+    from synth.atomic import check_writable
+    from synth.audio import AUDIO_SUFFIXES, write_audio
+
+    if Path(args.output).suffix.lower() not in AUDIO_SUFFIXES:
+        raise IntraoralError(f"{args.output}: audio output must end in .wav or .flac")
+    check_writable(args.output)
+    samples, rate, _ = audio_for_arguments(args)
+    write_audio(args.output, samples, rate)
+    info(args, f"wrote {args.output} ({len(samples) / rate:.2f} s at {rate} Hz, {args.voice} voice)")
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------
@@ -321,7 +466,94 @@ def register_audio(sub, parent) -> None:
 
 
 def register_render(sub, parent) -> None:
-    return None
+    p = sub.add_parser("render", parents=[parent],
+                       help="articulatory trajectories (CSV/JSON/NPZ) -> MP4 of the tongue inside the mouth")
+    p.add_argument("trajectories", metavar="TRAJECTORIES", help="trajectory file (.csv, .json, .npz)")
+    p.add_argument("--audio", metavar="WAV", help="audio to put under the picture (WAV/FLAC); default silence")
+    p.add_argument("-o", "--output", metavar="FILE.mp4", required=True)
+    add_video_arguments(p)
+    p.set_defaults(run=run_render)
+
+    p = sub.add_parser("still", parents=[parent], help="one picture (PNG) of the mouth at a moment of an utterance")
+    add_text_arguments(p, required=False)
+    p.add_argument("--trajectories", metavar="FILE", help="trajectory file instead of text")
+    p.add_argument("--at", metavar="SECONDS", type=float, required=True, help="moment to show, in seconds")
+    p.add_argument("-o", "--output", metavar="FILE.png", required=True)
+    p.add_argument("--view", default="sagittal", help="sagittal (default), three-quarter or palate")
+    p.add_argument("--size", default="640x480", metavar="WxH", help="picture size in pixels (default 640x480)")
+    p.add_argument("--background", default=None, metavar="COLOR", help="background colour, e.g. white or #202830")
+    p.add_argument("--no-msaa", action="store_true", help="turn antialiasing off")
+    p.add_argument("--model", metavar="FILE", help="tongue model file (default: the shipped speaker)")
+    p.set_defaults(run=run_still)
+
+
+def run_render(args) -> int:
+    from render.video import check_video_options
+    from synth import pipeline
+    from synth.formats import read_trajectories
+
+    check_video_options(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
+                        frames_dir=args.frames)
+    trajectories = read_trajectories(args.trajectories)
+    audio = sample_rate = None
+    if args.audio is not None:
+        audio, sample_rate = _read_audio_file(args.audio)
+        pipeline.check_audio_matches_timing(len(audio) / float(sample_rate),
+                                            trajectories.n_frames / pipeline.FRAME_RATE_HZ)
+    result = pipeline.result_from_trajectories(trajectories, audio, sample_rate, model=args.model)
+    result.write_video(args.output, **video_options(args))
+    info(args, f"wrote {args.output} ({result.duration_s:.2f} s)")
+    return 0
+
+
+def _read_audio_file(path):
+    """(samples, rate) of a WAV/FLAC file, through synth.audio when it is there."""
+    try:
+        from synth.audio import read_audio
+    except ImportError:  # the audio stage not merged: read it directly
+        import soundfile
+
+        try:
+            samples, rate = soundfile.read(str(path), dtype="float32", always_2d=False)
+        except (OSError, RuntimeError) as exc:
+            raise IntraoralError(f"{path}: cannot read audio: {exc}") from None
+        return (samples.mean(axis=1) if samples.ndim == 2 else samples), int(rate)
+    return read_audio(path)
+
+
+def run_still(args) -> int:
+    import numpy as np
+
+    from render.frames import resample
+    from render.scene import Renderer, check_view, parse_background, parse_size
+    from render.video import write_png
+    from synth import pipeline
+    from synth.atomic import check_writable
+
+    check_writable(args.output)
+    view, size, background = check_view(args.view), parse_size(args.size), parse_background(args.background)
+    text = read_text_argument(args)
+    if args.trajectories is not None:
+        if text is not None:
+            raise IntraoralError("give either TEXT or --trajectories FILE, not both")
+        from synth.formats import read_trajectories
+
+        result = pipeline.result_from_trajectories(read_trajectories(args.trajectories), model=args.model)
+    elif text is None:
+        raise IntraoralError("no input: pass TEXT, '-', --text-file FILE or --trajectories FILE")
+    else:
+        result = pipeline.synthesise(text, user_lexicons=args.lexicon, model=args.model)
+    duration = result.duration_s
+    if not 0.0 <= args.at <= duration:
+        raise IntraoralError(f"--at {args.at:g}: outside the utterance, which lasts {duration:.3f} s")
+    sample = resample(result.shapes, result.epg, np.array([args.at]))
+    contacts = None if sample.contacts is None else sample.contacts[0]
+    with Renderer(result.model, size=size, view=view, background=background,
+                  msaa=0 if args.no_msaa else 4) as renderer:
+        picture = renderer.render(sample.vertices[0], sample.jaw_rotation[0], sample.jaw_translation[0], contacts)
+    write_png(args.output, picture)
+    info(args, f"wrote {args.output} ({view} view at {args.at:g} s)")
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------
@@ -363,10 +595,21 @@ def register_synth(sub, parent) -> None:
     p.set_defaults(run=run_demo)
 
 
+def check_video_arguments(args) -> None:
+    """Refuse bad video options and a missing EGL before any synthesis work is done."""
+    from render.gl import create_context
+    from render.video import check_video_options
+
+    check_video_options(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
+                        frames_dir=args.frames)
+    create_context().release()
+
+
 def run_synth(args) -> int:
     from synth import pipeline
 
     text = read_text_argument(args)
+    check_video_arguments(args)
     if args.timing is not None:
         if text is not None:
             raise IntraoralError("give either TEXT or --timing (with --audio), not both")
