@@ -8,6 +8,7 @@ Prints the timeline size, the best and median time of build_trajectories, frames
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import sys
 import time
@@ -35,7 +36,7 @@ def long_utterance(seconds: float) -> Utterance:
                  Word("tack", [Syllable(["t", "a", "kː"], 1)], 1)]
         one = Utterance("tala sjösjuka tack", words, [(0, 3)])
     per = build_timeline(one).duration_s
-    copies = max(1, round(seconds / per))
+    copies = max(1, math.ceil(seconds / per))
     words, phrases = [], []
     for _ in range(copies):
         base = len(words)

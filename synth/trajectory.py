@@ -20,6 +20,7 @@ Everything after the per-phone rule look-up is NumPy over all knots and frames (
 
 from __future__ import annotations
 
+import gc
 import warnings
 from dataclasses import dataclass
 
@@ -353,6 +354,18 @@ def build_trajectories(timeline: Timeline, *, frame_rate_hz: float = FRAME_RATE_
 
 
 def _provenance(timeline: Timeline, table: PieceTable, clamped: set) -> list[dict]:
+    # hundreds of thousands of small dicts for long texts: the cyclic GC would rescan them again and
+    # again while they are built (none of them can form a cycle), so it pauses meanwhile
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _provenance_entries(timeline, table, clamped)
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _provenance_entries(timeline: Timeline, table: PieceTable, clamped: set) -> list[dict]:
     symbols = [p.phone for p in timeline.phones]
     times = table.times_s.round(6).tolist()
     values = table.values.round(6).tolist()
