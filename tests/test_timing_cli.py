@@ -193,3 +193,13 @@ def test_text_file_input_and_byte_identical_repeat_runs(tmp_path):
         assert run_cli("trajectories", "--text-file", str(text), "-o", str(out)).returncode == 0
         outs.append(out.read_bytes())
     assert outs[0] == outs[1] and len(outs[0]) > 10000
+
+
+def test_rate_applies_to_trajectories_and_plot(tmp_path):
+    frames = {}
+    for rate in ("1", "2"):
+        out = tmp_path / f"r{rate}.csv"
+        assert run_cli("trajectories", "Sju sjösjuka sjömän", "--rate", rate, "-o", str(out)).returncode == 0
+        frames[rate] = len(out.read_text(encoding="utf-8").splitlines()) - 1
+    assert frames["2"] == pytest.approx(frames["1"] / 2, rel=0.05)
+    assert run_cli("plot", "Sju", "--rate", "2", "-o", str(tmp_path / "p.png")).returncode == 0
