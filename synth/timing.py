@@ -187,8 +187,14 @@ def build_timeline(utterance: Utterance, *, rate: float = 1.0) -> Timeline:
                 w.start = p.start
                 seen_word.add(p.word)
             w.end = p.end
-    # a syllable or word without phones gets a zero-length interval where it stands
+    # a word or syllable without phones gets a zero-length interval where it stands
+    previous_end = phones[0].end if phones and phones[0].phone == PAUSE else 0.0
+    for index, w in enumerate(words):
+        if index not in seen_word:
+            w.start = w.end = previous_end
+        previous_end = w.end
     for index, s in enumerate(syllables):
         if index not in seen_syllable:
-            s.start = s.end = words[s.word].end if s.word in seen_word else 0.0
+            earlier = [syllables[k].end for k in range(index) if syllables[k].word == s.word]
+            s.start = s.end = earlier[-1] if earlier else words[s.word].start
     return Timeline(phones=phones, words=words, syllables=syllables)

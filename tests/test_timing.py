@@ -131,3 +131,11 @@ def test_unknown_phone_and_empty_utterance_are_rejected():
         build_timeline(citation("t x k"))
     with pytest.raises(IntraoralError, match="no phones"):
         build_timeline(Utterance("", [], []))
+
+
+def test_a_word_without_phones_gets_a_zero_length_interval_in_place():
+    utterance = Utterance("tak - tak", [word("tak", ("t ɑː k", 1)), Word("-", [], None),
+                                        word("tak", ("t ɑː k", 1))], [(0, 3)])
+    timeline = build_timeline(utterance)
+    empty = timeline.words[1]
+    assert empty.start == empty.end == timeline.words[0].end <= timeline.words[2].start
