@@ -79,12 +79,28 @@ def register_frontend(sub, parent) -> None:
 
 
 def run_phonemes(args) -> int:
+    """Text with no words (empty, blank, only punctuation) is bad input: one line, exit status 2."""
     from synth.frontend import analyse, format_utterance
 
     utterance = analyse(read_text_argument(args), user_lexicons=args.lexicon)
-    text = utterance.to_json() + "\n" if args.format == "json" else format_utterance(utterance)
+    text = utterance_json_lines(utterance) if args.format == "json" else format_utterance(utterance)
     emit(args, text)
     return 0
+
+
+def utterance_json_lines(utterance) -> str:
+    """``Utterance.to_dict()`` as JSON with one word per line: readable, and fast for long texts
+    (the indenting encoder of the json module is pure Python and slow on a 1 MB text)."""
+    import json
+
+    data = utterance.to_dict()
+
+    def dump(value) -> str:
+        return json.dumps(value, ensure_ascii=False)
+
+    words = ",\n".join("  " + dump(w) for w in data["words"])
+    return (f'{{"text": {dump(data["text"])},\n "words": [\n{words}\n ],\n'
+            f' "phrases": {dump(data["phrases"])}}}\n')
 
 
 def emit(args, text: str) -> None:

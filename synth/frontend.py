@@ -17,6 +17,8 @@ Analyses are cached per distinct word, so a long text costs time in proportion t
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import os
 from pathlib import Path
 from typing import Iterable
@@ -87,6 +89,24 @@ def analyse(text: str, *, user_lexicons: Iterable[str | os.PathLike] = ()) -> Ut
     """
     if text is None:
         raise IntraoralError("no text given")
+    with _collector_paused():
+        return _analyse(text, user_lexicons)
+
+
+@contextlib.contextmanager
+def _collector_paused():
+    """Pause Python's cyclic garbage collector: an analysis makes many small acyclic objects, and
+    collections triggered by them would rescan the growing heap (quadratic time on a 1 MB text)."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _analyse(text: str, user_lexicons) -> Utterance:
     user = _load_user_lexicons(user_lexicons)
     project = lexicon_package.project_lexicon()
 

@@ -1,0 +1,250 @@
+"""The Swedish front end: the issue's done-when checks through the CLI, formats, lexicon, rules."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import lexicon
+from synth import phoneset
+from synth.frontend import analyse, format_utterance
+from synth.normalise import cardinal, normalise, read_number, year
+from synth.syllabify import format_word, has_quantity, parse_notation
+from synth.types import Utterance
+from tests.conftest import run_cli
+
+
+def phonemes_json(text: str) -> dict:
+    result = run_cli("phonemes", "--format", "json", text)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def phones_of(word: dict) -> list[str]:
+    return [p for s in word["syllables"] for p in s["phones"]]
+
+
+# --------------------------------------------------------------------------------------------------
+# The issue's done-when checks, through the CLI
+
+
+def test_sj_sound_starts_all_three_words_and_sju_has_long_u():
+    data = phonemes_json("Sju sjösjuka sjömän")
+    assert [w["text"] for w in data["words"]] == ["sju", "sjösjuka", "sjömän"]
+    for word in data["words"]:
+        assert phones_of(word)[0] == "ɧ", word
+    assert "ʉː" in phones_of(data["words"][0])
+
+
+def test_retroflexes_in_barn_fors_korthet():
+    data = phonemes_json("Barn, fors och korthet")
+    phones = [p for w in data["words"] for p in phones_of(w)]
+    bases = {phoneset.base_symbol(p) for p in phones}
+    assert {"ɳ", "ʂ", "ʈ"} <= bases
+    assert "r" not in bases
+    assert data["phrases"] == [[0, 1], [1, 4]]  # the comma is a phrase break
+
+
+def test_tj_sound_three_times():
+    data = phonemes_json("Tjugo kjolar i kyrkan")
+    phones = [p for w in data["words"] for p in phones_of(w)]
+    assert phones.count("ɕ") == 3
+    assert [phones_of(w)[0] for w in data["words"] if w["text"] != "i"] == ["ɕ", "ɕ", "ɕ"]
+
+
+def test_accent_2_on_flicka_and_accent_1_on_handen():
+    data = phonemes_json("flicka handen")
+    accents = {w["text"]: w["accent"] for w in data["words"]}
+    assert accents == {"flicka": 2, "handen": 1}
+    flicka = data["words"][0]
+    assert flicka["syllables"] == [{"stress": 1, "phones": ["f", "l", "ɪ", "kː"]},
+                                   {"stress": 0, "phones": ["a"]}]
+
+
+def test_text_format_one_line_per_phrase_with_marks():
+    result = run_cli("phonemes", "Sju sjösjuka sjömän på ett skepp. Flicka, handen!")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines == ["ˈɧʉː ²ˈɧøː.ˌɧʉː.ka ²ˈɧøː.ˌmɛnː poː ɛt ˈɧɛpː", "²ˈflɪkː.a", "ˈhanː.dən"]
+
+
+def test_demo_prints_the_analysis():
+    result = run_cli("demo")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("ˈɧʉː ²ˈɧøː.ˌɧʉː.ka")
+
+
+def test_text_file_stdin_and_output_file(tmp_path):
+    source = tmp_path / "in.txt"
+    source.write_text("tack för maten\n", encoding="utf-8")
+    out = tmp_path / "out.json"
+    result = run_cli("phonemes", "--text-file", str(source), "--format", "json", "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    assert [w["text"] for w in json.loads(out.read_text(encoding="utf-8"))["words"]] == ["tack", "för", "maten"]
+    piped = run_cli("phonemes", "-", input="hej")
+    assert piped.stdout == "ˈhɛjː\n"
+
+
+# --------------------------------------------------------------------------------------------------
+# Utterance invariants
+
+
+SENTENCES = [
+    "Det regnar i Stockholm, sa Olov.",
+    "Computer och weekend är lånord; design också.",
+    "Hjärtat slog fort när stjärnorna syntes över skogen.",
+    "År 1987 kostade en kopp kaffe 3,50 kr, t.ex. på stationen.",
+    "Barnslig kärlek, förstår du? Ja!",
+]
+
+
+@pytest.mark.parametrize("text", SENTENCES, ids=range(len(SENTENCES)))
+def test_every_phone_is_in_the_set_and_quantity_holds(text):
+    u = analyse(text)
+    assert u.words
+    assert u.phrases[0][0] == 0 and u.phrases[-1][1] == len(u.words)
+    for (a, b), (c, d) in zip(u.phrases, u.phrases[1:]):
+        assert b == c and a < b
+    for word in u.words:
+        assert word.syllables, word.text
+        primaries = [s for s in word.syllables if s.stress == 1]
+        assert len(primaries) <= 1
+        assert (word.accent is None) == (not primaries), word
+        for syllable in word.syllables:
+            assert sum(phoneset.is_vowel(p) for p in syllable.phones) == 1, (word.text, syllable)
+            for phone in syllable.phones:
+                assert phoneset.is_phone(phone), (word.text, phone)
+            if syllable.stress:
+                assert has_quantity(syllable), (word.text, syllable)
+        if word.accent == 2:
+            assert word.syllables[-1].stress != 1
+
+
+def test_utterance_json_round_trip_and_determinism():
+    u = analyse(SENTENCES[3])
+    again = Utterance.from_json(u.to_json())
+    assert again.to_dict() == u.to_dict()
+    assert analyse(SENTENCES[3]).to_json() == u.to_json()
+    assert format_utterance(again) == format_utterance(u)
+
+
+def test_spans_point_into_the_text():
+    text = "Flickan såg 20 båtar."
+    u = analyse(text)
+    by_text = {w.text: w.span for w in u.words}
+    assert text[slice(*by_text["flickan"])] == "Flickan"
+    assert text[slice(*by_text["tjugo"])] == "20"
+
+
+def test_english_switch_is_mapped_to_swedish_phones():
+    u = analyse("computer")
+    word = u.words[0]
+    assert word.source == "espeak-en"
+    assert all(phoneset.is_phone(p) for p in word.phones)
+    assert word.accent in (1, 2)
+
+
+def test_connected_speech_retroflexion_across_words():
+    u = analyse("för sent")
+    assert u.words[0].phones == ["f", "œː"]
+    assert u.words[1].phones[0] == "ʂ"
+    # not across a phrase break
+    u = analyse("för, sent")
+    assert u.words[0].phones[-1] == "r" and u.words[1].phones[0] == "s"
+
+
+def test_espeak_words_get_repaired_rt_and_sx():
+    # words not in the lexicon: espeak-ng gives 'k ˈɔ t' style output and sx
+    for word in ("morfar", "kortare", "sjukdom", "skjortor"):
+        assert word not in lexicon.project_lexicon()
+    u = analyse("kortare skjortor sjukdom")
+    assert u.words[0].phones[:3] == ["k", "ɔ", "ʈː"]
+    assert u.words[1].phones[0] == "ɧ"
+    assert u.words[2].phones[0] == "ɧ"
+    assert all(w.source == "espeak" for w in u.words)
+
+
+# --------------------------------------------------------------------------------------------------
+# Normalisation
+
+
+@pytest.mark.parametrize("number, words", [
+    (0, ["noll"]), (7, ["sju"]), (20, ["tjugo"]), (21, ["tjugo", "ett"]), (100, ["hundra"]),
+    (123, ["hundra", "tjugo", "tre"]), (2000, ["två", "tusen"]), (1000, ["tusen"]),
+    (1_000_000, ["en", "miljon"]), (3_000_005, ["tre", "miljoner", "fem"]),
+])
+def test_cardinals(number, words):
+    assert cardinal(number) == words
+
+
+def test_years_decimals_and_groups():
+    assert year(1987) == ["nitton", "hundra", "åttio", "sju"]
+    assert read_number("1987") == ["nitton", "hundra", "åttio", "sju"]
+    assert read_number("2024") == ["två", "tusen", "tjugo", "fyra"]
+    assert read_number("3,14") == ["tre", "komma", "fjorton"]
+    assert read_number("0,05") == ["noll", "komma", "noll", "fem"]
+    assert read_number("10 000") == ["tio", "tusen"]
+    assert read_number("007") == ["noll", "noll", "sju"]
+
+
+def words_of(text: str) -> list[list[str]]:
+    known = lexicon.project_lexicon()
+    return [[t.text for t in phrase] for phrase in normalise(text, known=known.__contains__)]
+
+
+def test_abbreviations_times_ordinals_and_symbols():
+    assert words_of("t.ex. bl.a. kl. 14:30") == [["till", "exempel", "bland", "annat", "klockan", "fjorton", "trettio"]]
+    assert words_of("den 3:e maj") == [["den", "tredje", "maj"]]
+    assert words_of("25% & -5") == [["tjugo", "fem", "procent", "och", "minus", "fem"]]
+    assert words_of("1990-talet") == [["nitton", "hundra", "nittio", "talet"]]
+
+
+def test_punctuation_and_casing():
+    assert words_of("Hej! Vad heter DU? Jag - Olov (alltså).") == [
+        ["hej"], ["vad", "heter", "du"], ["jag"], ["olov"], ["alltså"]]
+    assert words_of("«Hej» sa hon") == [["hej", "sa", "hon"]]
+
+
+def test_short_capitals_are_spelt_out():
+    u = analyse("SVT")
+    assert [w.text for w in u.words] == ["s", "v", "t"]
+    assert format_utterance(u) == "ˈɛsː ˈveː ˈteː\n"
+
+
+# --------------------------------------------------------------------------------------------------
+# Lexicon and notation
+
+
+def test_project_lexicon_is_large_and_valid():
+    entries = lexicon.project_lexicon()
+    assert len(entries) >= 300
+    for word in ("mat", "vit", "tak", "tack", "hej", "sju", "sjösjuka", "sjömän", "barn", "fors", "och",
+                 "korthet", "tjugo", "kjolar", "i", "kyrkan", "flicka", "handen", "tatt", "sass", "kack",
+                 "skepp", "på", "ett"):
+        assert word in entries, word
+
+
+def test_notation_round_trip_and_checks():
+    syllables, accent = parse_notation("²ˈflɪkː.a")
+    assert accent == 2 and [s.stress for s in syllables] == [1, 0]
+    assert format_word(syllables, accent) == "²ˈflɪkː.a"
+    assert parse_notation("ɔk")[1] is None
+    with pytest.raises(ValueError, match="neither a long vowel nor a long consonant"):
+        parse_notation("ˈtak")
+    with pytest.raises(ValueError, match="needs a syllable after"):
+        parse_notation("²ˈtɑːk")
+
+
+def test_user_lexicon_overrides_and_is_used_by_the_cli(tmp_path):
+    user = tmp_path / "mine.tsv"
+    user.write_text("# my words\nflicka\tˈflɪkː.a   # accent 1 here\nzyxel  ²ˈsʏkː.səl\n", encoding="utf-8")
+    result = run_cli("phonemes", "--lexicon", str(user), "--format", "json", "flicka zyxel")
+    assert result.returncode == 0, result.stderr
+    words = json.loads(result.stdout)["words"]
+    assert [(w["accent"], w["source"]) for w in words] == [(1, "user"), (2, "user")]
+
+
+def test_cli_json_equals_the_python_api():
+    text = "Det regnar i Stockholm, sa Olov."
+    assert phonemes_json(text) == analyse(text).to_dict()
