@@ -78,8 +78,7 @@ def _scanner() -> re.Pattern:
     abbrev_alt = "|".join(re.escape(a) for a in abbrevs)
     letter = r"(?:[^\W\d_][\u0300-\u036f]*)"
     return re.compile(
-        rf"(?P<space>\s+)"
-        rf"|(?P<abbr>(?<![^\W\d_])(?:{abbrev_alt})(?![^\W\d_]))"
+        rf"(?P<abbr>(?<![^\W\d_])(?:{abbrev_alt})(?![^\W\d_]))"
         rf"|(?P<time>(?<![0-9])[0-9]{{1,2}}:[0-9]{{2}}(?![0-9]))"
         rf"|(?P<ordinal>(?<![0-9])[0-9]{{1,2}}:[ae](?![^\W\d_]))"
         rf"|(?P<minus>(?:(?<=\s)|^)[-−](?=[0-9]))"
@@ -89,7 +88,8 @@ def _scanner() -> re.Pattern:
         rf"|(?P<brk>[{re.escape(BREAK_CHARS)}]|(?:(?<=\s)|^)-(?=\s|$))"
         rf"|(?P<dash>-)"
         rf"|(?P<sep>[{re.escape(SEPARATOR_CHARS)}])"
-        rf"|(?P<symbol>[{re.escape(''.join(SYMBOL_WORDS))}])",
+        rf"|(?P<symbol>[{re.escape(''.join(SYMBOL_WORDS))}])"
+        rf"|(?P<bad>\S)",
         re.IGNORECASE,
     )
 
@@ -199,20 +199,19 @@ def normalise(text: str, *, known: Callable[[str], bool] | None = None) -> list[
     abbrevs = abbreviations()
     phrases: list[Phrase] = []
     current: Phrase = []
-    pos = 0
-    end = len(text)
-    while pos < end:
-        match = scanner.match(text, pos)
-        if match is None or match.end() == pos:
-            raise unreadable(text, pos)
+    for match in scanner.finditer(text):  # whitespace between matches is skipped
         kind = match.lastgroup
-        span = (match.start(), match.end())
         piece = match.group()
+        span = match.span()
+        pos = span[0]
         if kind == "word":
-            for k, ch in enumerate(piece):
-                if not _is_latin_letter(ch):
-                    raise unreadable(text, pos + k)
-            word = unicodedata.normalize("NFC", piece)
+            if piece.isascii():
+                word = piece
+            else:
+                for k, ch in enumerate(piece):
+                    if not _is_latin_letter(ch):
+                        raise unreadable(text, pos + k)
+                word = unicodedata.normalize("NFC", piece)
             lower = word.lower()
             if (2 <= len(word) <= 3 and word.isupper() and all(c in SPELLABLE for c in lower)
                     and not (known and known(lower))):
@@ -239,8 +238,9 @@ def normalise(text: str, *, known: Callable[[str], bool] | None = None) -> list[
             if current:
                 phrases.append(current)
                 current = []
-        # space, sep, hyphen, dash: word separators only
-        pos = match.end()
+        elif kind == "bad":
+            raise unreadable(text, pos)
+        # sep, hyphen, dash: word separators only
     if current:
         phrases.append(current)
     return phrases

@@ -248,3 +248,18 @@ def test_user_lexicon_overrides_and_is_used_by_the_cli(tmp_path):
 def test_cli_json_equals_the_python_api():
     text = "Det regnar i Stockholm, sa Olov."
     assert phonemes_json(text) == analyse(text).to_dict()
+
+
+def test_readme_front_end_example_is_what_the_cli_prints():
+    from pathlib import Path
+    import shlex
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Front end", 1)[1].split("\n## ", 1)[0]
+    block = section.split("```sh\n", 1)[1].split("```", 1)[0].splitlines()
+    command, expected = block[0], block[1:]
+    assert command.startswith("$ intraoral phonemes ")
+    args = shlex.split(command[len("$ intraoral "):])
+    result = run_cli(*args)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == expected

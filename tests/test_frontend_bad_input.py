@@ -149,25 +149,21 @@ def big_text(n_chars: int, seed: int = 1) -> str:
 def test_one_megabyte_text_in_linear_time(tmp_path):
     small, large = big_text(250_000, seed=2), big_text(1_000_000, seed=3)
     assert len(large.encode("utf-8")) >= 1_000_000
-    analyse(small[:20_000])  # warm up: rules, lexicon, espeak-ng
-
-    def best_of_two(text):
-        times = []
-        for _ in range(2):
-            t0 = time.perf_counter()
-            u = analyse(text)
-            times.append(time.perf_counter() - t0)
-        return min(times), u
-
-    t_small, _ = best_of_two(small)
-    t_large, u = best_of_two(large)
-    assert len(u.words) > 150_000
-    assert t_large < 60
-    assert t_large / t_small < 8, (t_small, t_large)  # 4x the text: linear ~4, quadratic ~16
-
+    # through the CLI first: cold start, every new word to espeak-ng in chunked batches
     path = tmp_path / "big.txt"
     path.write_text(large, encoding="utf-8")
-    out = tmp_path / "big.json"
-    result = run_cli("phonemes", "--text-file", str(path), "--format", "json", "-o", str(out))
+    out = tmp_path / "big.txt.out"
+    result = run_cli("phonemes", "--text-file", str(path), "-o", str(out))
     assert result.returncode == 0, result.stderr
-    assert len(json.loads(out.read_text(encoding="utf-8"))["words"]) == len(u.words)
+    n_words_cli = sum(len(line.split()) for line in out.read_text(encoding="utf-8").splitlines())
+
+    analyse(small), analyse(large)  # warm the espeak-ng cache: the timings below compare like with like
+    t0 = time.perf_counter()
+    analyse(small)
+    t_small = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    u = analyse(large)
+    t_large = time.perf_counter() - t0
+    assert len(u.words) == n_words_cli > 150_000
+    assert t_large < 60
+    assert t_large / t_small < 8, (t_small, t_large)  # 4x the text: linear ~4, quadratic ~16
