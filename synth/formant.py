@@ -36,7 +36,7 @@ SEED = 20031
 """Seed of the noise generator: the same Timeline always gives the same samples."""
 OPEN_QUOTIENT = 0.6
 """Fraction of each glottal period the glottis is open."""
-TILT_POLE = 0.35
+TILT_POLE = 0.2
 """One-pole low-pass on the glottal source (spectral tilt)."""
 JITTER = 0.006
 """Relative size of the slow random F0 perturbation."""
@@ -46,8 +46,8 @@ OUTPUT_PEAK = 0.8
 """The waveform is scaled so its largest sample is this (full scale is 1.0)."""
 PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
 _OFF_DB = -60.0
-_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap"}
-_GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "FNP", "BNP", "BNZ",
+_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap", "hf"}
+_GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "HV5", "HV6", "FNP", "BNP", "BNZ",
                 "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms"}
 RULE_FILE = "formants.rules"
 
@@ -195,8 +195,8 @@ class ControlTracks:
     """Synthesis parameters over time.
 
     Frame-rate tracks (one row per control frame of ``hop`` samples, value at the frame centre):
-    ``formants_hz`` and ``bandwidths_hz`` [shape=(n_frames, 4)] F1..F4, ``nasal_zero_hz``
-    [shape=(n_frames,)], ``parallel_db`` [shape=(n_frames, 6)] A2..A6, AB, ``f0_hz``
+    ``formants_hz`` and ``bandwidths_hz`` [shape=(n_frames, 4)] F1..F4, ``nasal_zero_hz`` and
+    ``high_voice_db`` (the phone's ``hf`` level) [shape=(n_frames,)], ``parallel_db`` [shape=(n_frames, 6)] A2..A6, AB, ``f0_hz``
     [shape=(n_frames,)]. Sample-rate tracks [shape=(n_samples,)] in dB (60 full, 0 off):
     ``voicing_db``, ``aspiration_db``, ``frication_db``.
     """
@@ -207,6 +207,7 @@ class ControlTracks:
     formants_hz: np.ndarray
     bandwidths_hz: np.ndarray
     nasal_zero_hz: np.ndarray
+    high_voice_db: np.ndarray
     parallel_db: np.ndarray
     f0_hz: np.ndarray
     voicing_db: np.ndarray
@@ -287,6 +288,7 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     formant_keys = [_Keys() for _ in range(4)]
     bandwidth_keys = [_Keys() for _ in range(4)]
     nasal_keys = _Keys()
+    high_voice_keys = _Keys()
     parallel_keys = [_Keys() for _ in PARALLEL_KEYS]
     av, ah, af = _Keys(), _Keys(), _Keys()
     vowel_tr = g["vowel_transition_ms"] / 1000.0
@@ -332,6 +334,8 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         zero = ac.get("nasal", g["FNP"]) or g["FNP"]
         nasal_keys.add(s + edge, zero)
         nasal_keys.add(e - edge, zero)
+        high_voice_keys.add(s + edge, ac.get("hf"))
+        high_voice_keys.add(e - edge, ac.get("hf"))
 
         # source levels (sample rate), edges of a few ms
         src = min(0.006, 0.25 * d)
@@ -388,12 +392,13 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     formants = np.stack([formant_keys[k].track(frame_t, defaults[k]) for k in range(4)], axis=1)
     bandwidths = np.stack([bandwidth_keys[k].track(frame_t, schwa.bandwidths_hz[k]) for k in range(4)], axis=1)
     nasal_zero = nasal_keys.track(frame_t, g["FNP"])
+    high_voice = high_voice_keys.track(frame_t, 0.0)
     parallel = np.stack([parallel_keys[k].track(frame_t, _OFF_DB) for k in range(len(PARALLEL_KEYS))], axis=1)
     f0 = f0_contour(timeline, frame_t)
     return ControlTracks(
         sample_rate=sample_rate, hop=hop, n_samples=n_samples,
         formants_hz=_smooth(formants, smooth), bandwidths_hz=_smooth(bandwidths, smooth),
-        nasal_zero_hz=_smooth(nasal_zero, smooth), parallel_db=_smooth(parallel, 2), f0_hz=f0,
+        nasal_zero_hz=_smooth(nasal_zero, smooth), high_voice_db=_smooth(high_voice, smooth), parallel_db=_smooth(parallel, 2), f0_hz=f0,
         voicing_db=av.track(sample_t, 0.0), aspiration_db=ah.track(sample_t, 0.0),
         frication_db=af.track(sample_t, 0.0),
     )
@@ -571,7 +576,8 @@ def synthesise(tracks: ControlTracks, rules: FormantRules | None = None, *, seed
             continue
         b_hi, a_hi = resonator_coefficients(np.array([freq]), np.array([g[bname]]), sr)
         y = lfilter(b_hi[0], a_hi[0], y)
-    cascade = y
+    # lip radiation beyond the glottal derivative: a gentle +6 dB/octave tilt above about 1 kHz
+    cascade = lfilter([1.0, -0.5], [1.0], y)
 
     # parallel frication branch: F2..F4 tracking, two fixed noise resonators, bypass
     source = frication * noise[1]
@@ -587,13 +593,16 @@ def synthesise(tracks: ControlTracks, rules: FormantRules | None = None, *, seed
         b, a = resonator_coefficients(formants[:, k + 1], np.maximum(tracks.bandwidths_hz[:, k + 1], 150.0), sr)
         b = peak_normalised(b, a, formants[:, k + 1], sr)
         parallel += sample_gain[k] * time_varying_section(source, b, a, hop)
-    for k, (fname, bname) in ((3, ("N5", "NB5")), (4, ("N6", "NB6"))):
-        if not np.any(sample_gain[k] * frication):
+    # the fixed resonators N5, N6 take frication (A5, A6) and, at the fixed levels HV5, HV6, the
+    # voicing source: the high-frequency energy of voiced sounds that the cascade's poles roll off
+    voiced = voicing * voice * np.interp(sample_t, frame_t, np.power(10.0, tracks.high_voice_db / 20.0))
+    for k, (fname, bname, hv) in ((3, ("N5", "NB5", "HV5")), (4, ("N6", "NB6", "HV6"))):
+        if g[fname] >= nyquist_cap:
             continue
-        freq = np.array([min(g[fname], nyquist_cap)])
+        freq = np.array([g[fname]])
         b, a = resonator_coefficients(freq, np.array([g[bname]]), sr)
         b = peak_normalised(b, a, freq, sr)
-        parallel += sample_gain[k] * lfilter(b[0], a[0], source)
+        parallel += lfilter(b[0], a[0], sample_gain[k] * source + 10.0 ** (g[hv] / 20.0) * voiced)
     parallel += sample_gain[5] * source * 0.5
 
     out = cascade * 0.5 + parallel * 1.4
