@@ -438,7 +438,7 @@ def peak_normalised(b: np.ndarray, a: np.ndarray, freq_hz: np.ndarray, sample_ra
 
 
 def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
-                         *, chunk_frames: int = 512) -> np.ndarray:
+                         *, chunk_frames: int = 1024) -> np.ndarray:
     """Filter ``x`` [shape=(n,)] by a second-order section whose coefficients change every ``hop`` samples.
 
     ``b``, ``a`` [shape=(n_frames, 3)] (``a[:, 0] == 1``); frame ``k`` covers samples
@@ -469,19 +469,22 @@ def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
         x0 = segment[2:].reshape(m, hop)
         x1 = segment[1:-1].reshape(m, hop)
         x2 = segment[:-2].reshape(m, hop)
-        v = (b0 * x0 + b1 * x1 + b2 * x2).T.copy()  # [hop, m], rows contiguous
-        zs = np.empty((hop, m))
-        h1 = np.empty((hop, m))  # response to y[-1] = 1
-        h2 = np.empty((hop, m))  # response to y[-2] = 1
-        z_1 = z_2 = np.zeros(m)
-        p_1, p_2 = np.ones(m), np.zeros(m)
-        q_1, q_2 = np.zeros(m), np.ones(m)
-        for j in range(hop):
-            z = v[j] - a1 * z_1 - a2 * z_2
-            p = -a1 * p_1 - a2 * p_2
-            q = -a1 * q_1 - a2 * q_2
-            zs[j], h1[j], h2[j] = z, p, q
-            z_2, z_1, p_2, p_1, q_2, q_1 = z_1, z, p_1, p, q_1, q
+        # One recursion y[j] = u[j] - a1 y[j-1] - a2 y[j-2] over all frames at once, on two inputs:
+        # the frame's FIR output (-> zero-state response) and a unit impulse (-> impulse response g).
+        drive = np.zeros((hop + 3, 2, m))
+        drive[2:hop + 2, 0] = (b0 * x0 + b1 * x1 + b2 * x2).T
+        drive[2, 1] = 1.0
+        tmp = np.empty((2, m))
+        for j in range(2, hop + 3):
+            np.multiply(a1, drive[j - 1], out=tmp)
+            np.subtract(drive[j], tmp, out=drive[j])
+            np.multiply(a2, drive[j - 2], out=tmp)
+            np.subtract(drive[j], tmp, out=drive[j])
+        zs = drive[2:hop + 2, 0]
+        impulse = drive[2:, 1]  # g[0..hop]
+        # responses to a unit initial state: y[-1] = 1 gives g[j+1]; y[-2] = 1 gives -a2 g[j]
+        h1 = impulse[1:hop + 1]
+        h2 = -a2 * impulse[:hop]
         # state map of each frame: s_next = M s + c, s = (y[-1], y[-2])
         mat = np.empty((m, 2, 2))
         mat[:, 0, 0], mat[:, 0, 1] = h1[-1], h2[-1]
