@@ -400,14 +400,18 @@ def register_audio(sub, parent) -> None:
     p.add_argument("--voice", choices=("formant", "espeak"), default="formant",
                    help="formant: the built-in Klatt-style voice (default); espeak: espeak-ng's own voice")
     p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast; default 1)")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative timing rule files (as for 'timeline')")
     p.add_argument("--sample-rate", type=int, default=None, metavar="HZ",
                    help="output sample rate in Hz (default 22050 for the formant voice, espeak's own for espeak)")
     p.set_defaults(run=run_audio)
 
 
 def audio_for_arguments(args):
-    """(samples, rate, timeline) for the ``audio`` command's arguments: the same Timeline the
-    ``timeline`` command gives for the same text and options (analyse -> build_timeline)."""
+    """(samples, rate, timeline) for the ``audio`` command's arguments.
+
+    The formant voice speaks exactly the Timeline that ``intraoral timeline`` gives for the same
+    text and options (both go through :func:`timeline_from_args`); espeak makes its own.
+    """
     import math
 
     from synth.audio import DEFAULT_SAMPLE_RATE, formant_voice
@@ -416,20 +420,14 @@ def audio_for_arguments(args):
         raise IntraoralError(f"--rate must be a positive number, got {args.rate}")
     if args.sample_rate is not None and not 8000 <= args.sample_rate <= 96000:
         raise IntraoralError(f"--sample-rate {args.sample_rate}: expected a rate between 8000 and 96000 Hz")
-    if args.timing is not None:
-        if args.text is not None or args.text_file is not None:
-            raise IntraoralError("give either TEXT/--text-file or --timing, not both")
-        if args.voice != "formant":
-            raise IntraoralError("--timing works with the formant voice only (espeak makes its own timing)")
-        from synth.formats import read_timeline
-
-        timeline = read_timeline(args.timing)
-        rate = args.sample_rate or DEFAULT_SAMPLE_RATE
-        return formant_voice(timeline, sample_rate=rate), rate, timeline
-    text = read_text_argument(args)
-    if text is None:
-        raise IntraoralError("no text given: pass TEXT, '-' for standard input, --text-file FILE or --timing FILE")
+    if args.timing is not None and (args.text is not None or args.text_file is not None):
+        raise IntraoralError("give either TEXT/--text-file or --timing, not both")
     if args.voice == "espeak":
+        if args.timing is not None:
+            raise IntraoralError("--timing works with the formant voice only (espeak makes its own timing)")
+        text = read_text_argument(args)
+        if text is None:
+            raise IntraoralError("no text given: pass TEXT, '-' for standard input or --text-file FILE")
         from synth.espeak_voice import espeak_voice
 
         samples, rate, timeline = espeak_voice(text)
@@ -440,10 +438,8 @@ def audio_for_arguments(args):
             samples = resample_poly(samples, args.sample_rate // divisor, rate // divisor).astype("float32")
             rate = args.sample_rate
         return samples, rate, timeline
-    from synth.frontend import analyse
-    from synth.timing import build_timeline
-
-    timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
+    use_rules_folder(args)
+    timeline = timeline_from_args(args)
     rate = args.sample_rate or DEFAULT_SAMPLE_RATE
     return formant_voice(timeline, sample_rate=rate), rate, timeline
 

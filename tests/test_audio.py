@@ -75,7 +75,8 @@ def formants_by_lpc(samples: np.ndarray, sample_rate: int, start_s: float, end_s
         bws = -np.log(np.abs(roots)) * rate / np.pi
         found = sorted(f for f, b in zip(freqs, bws) if f > 150 and b < 500)
         tracks.append(found[:4] + [np.nan] * (4 - len(found[:4])))
-    return list(np.nanmedian(np.array(tracks), axis=0))
+    tracks = np.array(tracks)
+    return [float(np.median(col[np.isfinite(col)])) if np.isfinite(col).any() else float("nan") for col in tracks.T]
 
 
 def f0_track(samples: np.ndarray, sample_rate: int, step_s: float = 0.01) -> tuple[np.ndarray, np.ndarray]:

@@ -41,18 +41,19 @@ def test_audio_from_text_writes_a_wav_as_long_as_the_timeline(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["sju.wav"]
 
 
-def test_rate_option_gives_the_same_timeline_as_build_timeline(tmp_path):
-    from synth.frontend import analyse
-    from synth.timing import build_timeline
-
+def test_audio_follows_the_timeline_command_for_the_same_text_and_rate(tmp_path):
+    timeline = run_cli("timeline", TEXT, "--rate", "1.5", "--format", "json")
+    assert timeline.returncode == 0, timeline.stderr
+    duration_s = max(p["end"] for p in json.loads(timeline.stdout)["phones"])
     out = tmp_path / "fast.flac"
     result = run_cli("audio", TEXT, "--rate", "1.5", "--sample-rate", "16000", "-o", str(out), "--quiet")
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""
     samples, rate = read_audio(out)
     assert rate == 16000
-    assert len(samples) == round(build_timeline(analyse(TEXT), rate=1.5).duration_s * 16000)
-    assert len(samples) < round(build_timeline(analyse(TEXT)).duration_s * 16000)
+    assert len(samples) == round(duration_s * 16000)
+    slow = run_cli("timeline", TEXT, "--format", "json")
+    assert duration_s < max(p["end"] for p in json.loads(slow.stdout)["phones"])
 
 
 def test_audio_from_a_timing_file_is_deterministic(tmp_path):
@@ -85,7 +86,7 @@ def test_espeak_voice_writes_its_own_audio(tmp_path):
     (["--timing", "{tmp}/nope.json", "-o", "{tmp}/out.wav"], "nope.json"),
     (["--timing", "{tmp}/bad.json", "-o", "{tmp}/out.wav"], "bad.json"),
     (["hej", "--timing", "{tmp}/bad.json", "-o", "{tmp}/out.wav"], "not both"),
-    (["-o", "{tmp}/out.wav"], "no text given"),
+    (["-o", "{tmp}/out.wav"], "no input"),
 ], ids=["bad-suffix", "missing-folder", "zero-rate", "bad-sample-rate", "missing-timing", "malformed-timing",
         "text-and-timing", "no-text"])
 def test_bad_input_gives_one_line_exit_2_and_no_file(tmp_path, args, message):
