@@ -27,7 +27,7 @@ from scipy.signal import lfilter
 from rules import read_rule_text, rule_file
 from synth import phoneset
 from synth.errors import IntraoralError
-from synth.prosody import f0_contour
+from synth.prosody import f0_contour, intensity_offset_db
 from synth.types import Timeline
 
 CONTROL_PERIOD_S = 0.005
@@ -395,11 +395,14 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     high_voice = high_voice_keys.track(frame_t, 0.0)
     parallel = np.stack([parallel_keys[k].track(frame_t, _OFF_DB) for k in range(len(PARALLEL_KEYS))], axis=1)
     f0 = f0_contour(timeline, frame_t)
+    level = np.interp(sample_t, frame_t, intensity_offset_db(timeline, frame_t, f0)) if n_samples else np.zeros(0)
+    voicing_db = av.track(sample_t, 0.0)
+    voicing_db = np.where(voicing_db > 0.5, np.maximum(voicing_db + level, 1.0), voicing_db)
     return ControlTracks(
         sample_rate=sample_rate, hop=hop, n_samples=n_samples,
         formants_hz=_smooth(formants, smooth), bandwidths_hz=_smooth(bandwidths, smooth),
         nasal_zero_hz=_smooth(nasal_zero, smooth), high_voice_db=_smooth(high_voice, smooth), parallel_db=_smooth(parallel, 2), f0_hz=f0,
-        voicing_db=av.track(sample_t, 0.0), aspiration_db=ah.track(sample_t, 0.0),
+        voicing_db=voicing_db, aspiration_db=ah.track(sample_t, 0.0),
         frication_db=af.track(sample_t, 0.0),
     )
 

@@ -155,3 +155,33 @@ def f0_contour(timeline: Timeline, times_s: np.ndarray) -> np.ndarray:
             padded = np.pad(f0, (width // 2, width - 1 - width // 2), mode="edge")
             f0 = np.convolve(padded, kernel, mode="valid")
     return np.maximum(f0, 50.0)
+
+
+INTENSITY_DECLINATION_DB_PER_S = 2.0
+"""Voicing level falls this fast within a phrase (as subglottal pressure does)."""
+INTENSITY_DECLINATION_MAX_DB = 6.0
+FINAL_SOFTENING_DB = 5.0
+"""Extra fall of the voicing level over the last FINAL_SOFTENING_S of each phrase."""
+FINAL_SOFTENING_S = 0.15
+F0_LOUDNESS_DB_PER_HZ = 0.12
+"""A higher F0 comes with a louder voice: dB per Hz above the baseline."""
+
+
+def intensity_offset_db(timeline: Timeline, times_s: np.ndarray, f0_hz: np.ndarray | None = None) -> np.ndarray:
+    """Voicing level offset in dB [shape=(n,)] at ``times_s``: declination within each phrase, a
+    softer phrase end, and (with ``f0_hz`` [shape=(n,)]) louder where F0 is raised by an accent."""
+    times_s = np.asarray(times_s, dtype=float)
+    if times_s.size == 0:
+        return np.zeros(0)
+    phrases = _phrases(timeline) or [(0.0, max(timeline.duration_s, 1e-3))]
+    starts = np.array([p[0] for p in phrases])
+    ends = np.array([p[1] for p in phrases])
+    which = np.clip(np.searchsorted(starts, times_s, side="right") - 1, 0, len(phrases) - 1)
+    elapsed = np.clip(times_s, starts[which], ends[which]) - starts[which]
+    offset = -np.minimum(INTENSITY_DECLINATION_DB_PER_S * elapsed, INTENSITY_DECLINATION_MAX_DB)
+    to_end = ends[which] - times_s
+    offset -= FINAL_SOFTENING_DB * np.clip(1.0 - to_end / FINAL_SOFTENING_S, 0.0, 1.0)
+    if f0_hz is not None:
+        baseline = np.maximum(BASELINE_START_HZ - DECLINATION_HZ_PER_S * elapsed, BASELINE_FLOOR_HZ)
+        offset += F0_LOUDNESS_DB_PER_HZ * np.clip(np.asarray(f0_hz) - baseline, -20.0, 40.0)
+    return offset

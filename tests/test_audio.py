@@ -273,7 +273,8 @@ def test_accent_1_peak_comes_earlier_in_the_stressed_syllable_than_accent_2():
     assert _peaks(_accent_word(1))[0] < _peaks(_accent_word(2))[0]
 
 
-@pytest.mark.parametrize("word, accent, n_peaks", [("lammen", 1, 1), ("armen", 1, 1), ("mamma", 2, 2), ("måla", 2, 2)])
+@pytest.mark.parametrize("word, accent, n_peaks", [("lammen", 1, 1), ("nålen", 1, 1), ("malen", 1, 1),
+                                                    ("mamma", 2, 2), ("måla", 2, 2), ("måne", 2, 2)])
 def test_accents_of_real_words_through_front_end_and_timing(word, accent, n_peaks):
     from synth.frontend import analyse
     from synth.timing import build_timeline
@@ -290,6 +291,15 @@ def test_phrase_declination_lowers_f0_over_the_phrase():
     contour = f0_contour(tl, times)
     assert np.all(np.diff(contour) < 0)
     assert f0_contour(tl, np.array([tl.words[-1].end - 0.01]))[0] < 90
+
+
+def test_voice_grows_softer_over_a_phrase():
+    word = ("mɑːlan", 1, [(1, [("m", 90), ("ɑː", 230)]), (0, [("l", 80), ("a", 110), ("n", 140)])])
+    tl = hand_timeline([word] * 4)
+    x = formant_voice(tl).astype(float)
+    vowels = [p for p in tl.phones if p.phone == "ɑː"]
+    levels = [np.sqrt(np.mean(x[int((p.start + 0.05) * SR):int((p.end - 0.05) * SR)] ** 2)) for p in vowels]
+    assert levels[-1] < 0.8 * levels[0]
 
 
 # --------------------------------------------------------------------------------------------------
