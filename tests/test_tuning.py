@@ -143,3 +143,22 @@ def test_class_constraint_outranks_the_electrode_error():
     assert kept.after.class_ok and kept.after.error == 4 and kept.tuned[3] > 0.25
     table = report_table([kept, free])
     assert "err%" in table and "COG" in table and "LAT" in table and table.count("\nt ") == 2
+
+
+# ---- from tuned midpoints back to rule targets ------------------------------------------------
+
+
+def test_targets_for_midpoints_reach_the_wanted_aca_midpoints():
+    from synth.tuning import targets_for_midpoints, vcv_midpoints
+
+    phones = ["t", "s", "k"]
+    start = vcv_midpoints(phones)
+    wanted = {p: np.clip(start[i] + np.array([0.1, -0.2, 0.15, 0.1, -0.1, 0.2]) * (-1) ** i, -1, 1)
+              for i, p in enumerate(phones)}
+    wanted["t"][4] = min(wanted["t"][4], 0.18)
+    changes, achieved = targets_for_midpoints(wanted)
+    for p in phones:
+        assert np.max(np.abs(achieved[p] - wanted[p])) < 2e-3, p
+        assert set(changes[p]) == {"JH", "TB", "TD", "TT", "TA", "TW"}
+    onset, offset = changes["s"]["TT"]
+    assert offset is not None and onset - offset == pytest.approx(0.2, abs=2e-3)   # /s/ keeps its tip drop
