@@ -22,7 +22,7 @@ BAD_TIMELINES = [
     ("bad_number.TextGrid", ":77:20:", "expected xmax of interval 3 of tier 'phones', found 'abc'"),
     ("overlap.TextGrid", ":80:20:", "overlaps the previous interval"),
     ("decreasing.TextGrid", ":73:20:", "is not after xmin"),
-    ("unknown_label.TextGrid", ":98:", "unknown phone label 'xyz'"),
+    ("unknown_label.TextGrid", ":98:20:", "unknown phone label 'xyz'"),
     ("truncated.TextGrid", ":87:1:", "file ends early"),
     ("unterminated.TextGrid", ":106:20:", "unterminated string"),
     ("wrong_key.TextGrid", ":73:13:", "expected 'xmax ='"),
@@ -30,6 +30,8 @@ BAD_TIMELINES = [
     ("latin1.TextGrid", ":26:", "not UTF-8 or UTF-16"),
     ("bad_tier_class.TextGrid", ":10:17:", "IntervalTier"),
     ("phone_outside_word.TextGrid", ":106:", "lies in no word of tier 'words'"),
+    ("tier_count_too_small.TextGrid", ":61:5:", "is the tier count 'size = 2' right?"),
+    ("interval_count_too_big.TextGrid", ":107:1:", "file ends early: expected xmin of interval 11"),
     ("bad_duration.pho", ":2:3:", "expected the duration in ms"),
     ("odd_pitch.pho", ":3:13:", "pitch points come in pairs"),
     ("unknown.pho", ":3:1:", "unknown phone label 'xyz'"),
@@ -159,3 +161,15 @@ def test_writers_leave_no_file_on_bad_data(tmp_path):
         with pytest.raises(IntraoralError, match="phones must be contiguous"):
             write_timeline(overlapping, tmp_path / f"x{suffix}")
     assert not list(tmp_path.iterdir())
+
+
+def test_timeline_and_trajectory_json_are_not_confused(tmp_path):
+    with pytest.raises(IntraoralError, match=r"out_of_range.json:1: this is a trajectories file, expected a timeline"):
+        read_timeline(DATA / "out_of_range.json")
+    with pytest.raises(IntraoralError, match=r"sju_sjosjuka.json:1: this is a timeline file, expected trajectories"):
+        read_trajectories(DATA / "sju_sjosjuka.json")
+    path = tmp_path / "t.json"
+    write_trajectories(Trajectories(np.arange(4) / 100, np.zeros((4, 6))), path)
+    done = run_cli("convert", str(path), "-o", str(tmp_path / "t.csv"))
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "t.csv").read_text().splitlines()[0] == "time,JH,TB,TD,TT,TA,TW"
