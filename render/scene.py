@@ -32,6 +32,7 @@ VIEWS: tuple[str, ...] = ("sagittal", "three-quarter", "palate")
 MAX_SIZE = 4096
 """Largest width or height in pixels."""
 SHADER_DIR = Path(__file__).resolve().parent / "shaders"
+GL_CLIP_DISTANCE0 = 0x3000
 
 DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
 """A dark slate: translucent tissue and lit electrodes read well against it."""
@@ -292,7 +293,8 @@ class Renderer:
         self.samples = 0 if msaa is None or int(msaa) <= 1 else min(int(msaa), int(ctx.max_samples))
 
         size = (self.width, self.height)
-        self._resolve = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=3)])
+        # RGBA resolve target: resolving into RGB and reading that back is ~2 ms slower on llvmpipe
+        self._resolve = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=4)])
         if self.samples:
             self._target = ctx.framebuffer(
                 color_attachments=[ctx.renderbuffer(size, components=4, samples=self.samples)],
@@ -304,6 +306,7 @@ class Renderer:
 
         self.camera = fit_camera(framing_points(model), self.spec, self.width / self.height)
         self._surface = load_program(ctx, "surface")
+        ctx.enable_direct(GL_CLIP_DISTANCE0)
         self._tongue = SurfaceBuffers(ctx, self._surface, model.rest_vertices, model.faces, TONGUE_RGBA,
                                       dynamic=True)
         self._palate = SurfaceBuffers(ctx, self._surface, model.palate_vertices, model.palate_faces,
@@ -317,7 +320,7 @@ class Renderer:
 
     def _setup_uniforms(self) -> None:
         cam, prog = self.camera, self._surface
-        prog["u_view_projection"].write(_matrix_bytes(cam.view_projection()))
+        prog["u_view_projection"].write(_matrix_bytes(self._flipped_view_projection()))
         prog["u_eye"].value = tuple(cam.eye)
         key = _normalise(-cam.forward * 0.8 + cam.up * 0.9 - cam.right * 0.5)
         fill = _normalise(-cam.forward * 0.7 - cam.up * 0.3 + cam.right * 0.8)
@@ -327,6 +330,11 @@ class Renderer:
         prog["u_clip_plane"].value = tuple(float(c) for c in plane)
         prog["u_section_colour"].value = TONGUE_SECTION
 
+    def _flipped_view_projection(self) -> np.ndarray:
+        """The camera's view-projection with the picture upside down (rows read top first); the
+        front-face winding is swapped to match (``ctx.front_face = "cw"``)."""
+        return np.diag([1.0, -1.0, 1.0, 1.0]) @ self.camera.view_projection()
+
     def _electrode_buffers(self):
         ctx = self.ctx
         program = load_program(ctx, "electrode")
@@ -334,7 +342,7 @@ class Renderer:
         centres = np.asarray(self.model.electrodes, dtype=np.float32)
         self._n_electrodes = len(centres)
         cam = self.camera
-        program["u_view_projection"].write(_matrix_bytes(cam.view_projection()))
+        program["u_view_projection"].write(_matrix_bytes(self._flipped_view_projection()))
         program["u_right"].value = tuple(cam.right)
         program["u_up"].value = tuple(cam.up)
         program["u_toward_eye"].value = tuple(-cam.forward * 0.6)
@@ -408,6 +416,7 @@ class Renderer:
         self._target.use()
         ctx.viewport = (0, 0, self.width, self.height)
         ctx.clear(*self.background, 1.0, depth=1.0)
+        ctx.front_face = "cw"  # the flipped projection mirrors the winding
         ctx.enable(mgl.DEPTH_TEST)
         ctx.disable(mgl.BLEND | mgl.CULL_FACE)
         self._set_depth_write(True)
@@ -454,9 +463,11 @@ class Renderer:
             source = self._resolve
         else:
             source = self._target
-        data = source.read(components=3, alignment=1)
-        image = np.frombuffer(data, dtype=np.uint8).reshape(self.height, self.width, 3)
-        return np.ascontiguousarray(image[::-1])
+        # The projection is flipped vertically (see _setup_uniforms), so OpenGL's bottom-up rows
+        # come out top row first: no copy to flip the picture.
+        data = bytearray(self.width * self.height * 3)
+        source.read_into(data, components=3, alignment=1)
+        return np.frombuffer(data, dtype=np.uint8).reshape(self.height, self.width, 3)
 
     def _set_depth_write(self, on: bool) -> None:
         self._target.depth_mask = on

@@ -125,8 +125,14 @@ def _check_frame(frame, size: tuple[int, int] | None) -> np.ndarray:
     return np.ascontiguousarray(rgb)
 
 
+ENCODERS = ("auto", "thread", "process")
+PROCESS_MIN_FRAMES = 150
+"""With ``encoder="auto"``, videos of at least this many frames (or of unknown length) are encoded
+in a child process; shorter ones in a thread (no start-up cost of about 0.3 s)."""
+
+
 def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, sample_rate=None,
-                progress: bool = False, total_frames: int | None = None) -> int:
+                progress: bool = False, total_frames: int | None = None, encoder: str = "auto") -> int:
     """Encode RGB frames (and audio) into an MP4 at ``path``; return the number of video frames.
 
     ``frames_iter`` yields uint8 arrays [shape=(height, width, 3)] (even width and height); they
@@ -134,8 +140,16 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
     -1..1 at ``sample_rate`` Hz, or ``None`` for a silent track. The audio is cut or padded to the
     video's duration ``n_frames / fps`` s. ``progress`` shows a progress bar on stderr when it is a
     terminal (``total_frames`` gives its length). The file appears only when complete.
+
+    ``encoder``: ``thread`` encodes in a thread of this process; ``process`` in a child Python
+    process fed through a pipe, which truly runs beside the renderer (moderngl keeps Python's GIL
+    while llvmpipe draws, so an encoder thread mostly waits for it); ``auto`` picks by length.
     """
     fps = check_fps(fps)
+    if encoder not in ENCODERS:
+        raise ValueError(f"encoder: expected one of {ENCODERS}, got {encoder!r}")
+    if encoder == "auto":
+        encoder = "process" if total_frames is None or total_frames >= PROCESS_MIN_FRAMES else "thread"
     if audio is not None:
         samples, rate = _mono_float(audio, sample_rate)
     else:
@@ -148,7 +162,7 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
 
     frames = iter(frames_iter)
     try:
-        return _write_frames(path, frames, fps, samples, rate, bar)
+        return _write_frames(path, frames, fps, samples, rate, bar, encoder)
     finally:
         if bar is not None:
             bar.close()
@@ -157,7 +171,7 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
             close()
 
 
-def _write_frames(path, frames, fps, samples, rate, bar) -> int:
+def _write_frames(path, frames, fps, samples, rate, bar, encoder: str) -> int:
     with atomic_output(path) as tmp:
         first = next(frames, None)
         if first is None:
@@ -166,17 +180,114 @@ def _write_frames(path, frames, fps, samples, rate, bar) -> int:
         height, width = first.shape[:2]
         if width % 2 or height % 2:
             raise IntraoralError(f"size: {width}x{height}: H.264 yuv420p video needs an even width and height")
-        muxer = _Muxer(str(tmp), width, height, fps, samples, rate)
+        if encoder == "process":
+            sink = _ProcessSink(str(tmp), width, height, fps, samples, rate)
+        else:
+            sink = _Muxer(str(tmp), width, height, fps, samples, rate)
         try:
-            n = _encode_all(muxer, first, frames, (height, width), bar)
+            n = _encode_all(sink, first, frames, (height, width), bar)
         except BaseException:
-            muxer.abort()
+            sink.abort()
             raise
     return n
 
 
-def _encode_all(muxer: _Muxer, first: np.ndarray, frames, size, bar) -> int:
-    """Render (the caller's iterator, this thread) and encode (a worker thread) side by side."""
+class _ProcessSink:
+    """Frames piped to a child ``python -m render.video --encode`` that owns the :class:`_Muxer`.
+
+    The pipe carries the audio samples (float32) first, then raw RGB frames; end of input ends the
+    video. The child's stderr goes to a temporary file (no pipe to fill up) and is reported when it
+    fails.
+    """
+
+    def __init__(self, path: str, width: int, height: int, fps, audio: np.ndarray | None, sample_rate: int):
+        import json
+        import subprocess
+        import tempfile
+        from pathlib import Path
+
+        self.errors = tempfile.TemporaryFile()
+        audio = np.zeros(0, np.float32) if audio is None else np.ascontiguousarray(audio, dtype=np.float32)
+        fps = Fraction(fps)
+        params = {"path": path, "width": width, "height": height, "fps": [fps.numerator, fps.denominator],
+                  "sample_rate": sample_rate, "audio_samples": int(len(audio)), "silent": audio is None}
+        root = str(Path(__file__).resolve().parents[1])
+        env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        self.child = subprocess.Popen([sys.executable, "-m", "render.video", "--encode", json.dumps(params)],
+                                      stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self.errors,
+                                      env=env)
+        self.frames_written = 0
+        self._write(memoryview(audio).cast("B"))
+
+    def _write(self, data) -> None:
+        try:
+            self.child.stdin.write(data)
+        except (BrokenPipeError, OSError):
+            self._fail()
+
+    def _fail(self):
+        self.child.wait()
+        self.errors.seek(0)
+        lines = [line for line in self.errors.read().decode("utf-8", "replace").splitlines() if line.strip()]
+        detail = lines[-1] if lines else f"exit status {self.child.returncode}"
+        raise RuntimeError(f"the video encoder process failed: {detail}")
+
+    def add_frame(self, rgb: np.ndarray) -> None:
+        self._write(memoryview(np.ascontiguousarray(rgb)).cast("B"))
+        self.frames_written += 1
+
+    def finish(self) -> None:
+        try:
+            self.child.stdin.close()
+        except (BrokenPipeError, OSError):
+            pass
+        if self.child.wait() != 0:
+            self._fail()
+        self.errors.close()
+
+    def abort(self) -> None:
+        if self.child.poll() is None:
+            self.child.kill()
+        self.child.wait()
+        self.errors.close()
+
+
+def _encoder_child(params_json: str) -> int:
+    """``python -m render.video --encode PARAMS``: read audio then frames on stdin, write the MP4."""
+    import json
+
+    params = json.loads(params_json)
+    width, height = int(params["width"]), int(params["height"])
+    stdin = sys.stdin.buffer
+    audio_bytes = stdin.read(4 * int(params["audio_samples"]))
+    audio = np.frombuffer(audio_bytes, dtype=np.float32) if params["audio_samples"] else None
+    muxer = _Muxer(params["path"], width, height, Fraction(*params["fps"]), audio, int(params["sample_rate"]))
+    frame = bytearray(width * height * 3)
+    view = memoryview(frame)
+    try:
+        while True:
+            got = 0
+            while got < len(frame):
+                n = stdin.readinto(view[got:])
+                if not n:
+                    break
+                got += n
+            if got == 0:
+                break
+            if got < len(frame):
+                raise ValueError(f"a partial frame of {got} bytes at the end of the input")
+            muxer.add_frame(np.frombuffer(frame, dtype=np.uint8).reshape(height, width, 3))
+        muxer.finish()
+    except BaseException as exc:
+        muxer.abort()
+        print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _encode_all(muxer, first: np.ndarray, frames, size, bar) -> int:
+    """Render (the caller's iterator, this thread) and encode or pipe to the encoder (a worker
+    thread) side by side; ``muxer`` is a :class:`_Muxer` or a :class:`_ProcessSink`."""
     work: queue.Queue = queue.Queue(maxsize=_QUEUE_FRAMES)
     failure: list[BaseException] = []
     stop = threading.Event()
@@ -313,3 +424,10 @@ def write_result_video(result, path, *, view: str = "sagittal", size=(640, 480),
         for png in written:  # no partial frame folder either
             png.unlink(missing_ok=True)
         raise
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "--encode":
+        sys.exit(_encoder_child(sys.argv[2]))
+    print("usage: python -m render.video --encode PARAMS_JSON (used by write_video)", file=sys.stderr)
+    sys.exit(2)

@@ -45,16 +45,17 @@ def gradient_frames(n, w=W, h=H):
         yield frame
 
 
-@pytest.mark.parametrize("fps, n_frames, audio_s, rate", [
-    (50, 60, 1.2, 22050), (25, 30, 1.5, 22050), (30, 45, None, None)],
-    ids=["50fps-audio-equal", "25fps-audio-longer", "30fps-silent"])
-def test_mp4_has_one_h264_and_one_aac_stream_of_equal_length(tmp_path, fps, n_frames, audio_s, rate):
+@pytest.mark.parametrize("fps, n_frames, audio_s, rate, encoder", [
+    (50, 60, 1.2, 22050, "thread"), (25, 30, 1.5, 22050, "thread"), (30, 45, None, None, "thread"),
+    (50, 60, 1.0, 16000, "process"), (30, 45, None, None, "process")],
+    ids=["50fps-audio-equal", "25fps-audio-longer", "30fps-silent", "process-audio-shorter", "process-silent"])
+def test_mp4_has_one_h264_and_one_aac_stream_of_equal_length(tmp_path, fps, n_frames, audio_s, rate, encoder):
     out = tmp_path / "clip.mp4"
     audio = None
     if audio_s is not None:
         t = np.arange(int(audio_s * rate)) / rate
         audio = (0.3 * np.sin(2 * np.pi * 220 * t)).astype(np.float32)
-    count = write_video(out, gradient_frames(n_frames), fps=fps, audio=audio, sample_rate=rate)
+    count = write_video(out, gradient_frames(n_frames), fps=fps, audio=audio, sample_rate=rate, encoder=encoder)
     assert count == n_frames
     facts = probe(out)
     assert facts["n_video"] == 1 and facts["n_audio"] == 1
@@ -68,12 +69,13 @@ def test_mp4_has_one_h264_and_one_aac_stream_of_equal_length(tmp_path, fps, n_fr
     assert abs(facts["video_s"] - n_frames / fps) <= 1.0 / fps
 
 
-def test_audio_content_survives(tmp_path):
+@pytest.mark.parametrize("encoder", ["thread", "process"])
+def test_audio_content_survives(tmp_path, encoder):
     out = tmp_path / "tone.mp4"
     rate = 22050
     t = np.arange(rate) / rate
     tone = (0.5 * np.sin(2 * np.pi * 440 * t)).astype(np.float32)
-    write_video(out, gradient_frames(50), fps=50, audio=tone, sample_rate=rate)
+    write_video(out, gradient_frames(50), fps=50, audio=tone, sample_rate=rate, encoder=encoder)
     with av.open(str(out)) as container:
         decoded = np.concatenate([f.to_ndarray().reshape(-1) for f in container.decode(audio=0)])
     spectrum = np.abs(np.fft.rfft(decoded[2048:2048 + 8192]))
@@ -96,7 +98,8 @@ def test_frames_are_streamed_not_collected(tmp_path):
     assert len(probe(tmp_path / "stream.mp4")["frames"]) == 300
 
 
-def test_failed_write_leaves_no_file(tmp_path):
+@pytest.mark.parametrize("encoder", ["thread", "process"])
+def test_failed_write_leaves_no_file(tmp_path, encoder):
     out = tmp_path / "broken.mp4"
 
     def failing():
@@ -104,12 +107,13 @@ def test_failed_write_leaves_no_file(tmp_path):
         raise RuntimeError("renderer fell over")
 
     with pytest.raises(RuntimeError, match="fell over"):
-        write_video(out, failing(), fps=50)
+        write_video(out, failing(), fps=50, encoder=encoder)
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []  # no temporary file either
 
 
-def test_interrupted_write_leaves_no_file(tmp_path):
+@pytest.mark.parametrize("encoder", ["thread", "process"])
+def test_interrupted_write_leaves_no_file(tmp_path, encoder):
     out = tmp_path / "interrupted.mp4"
 
     def interrupted():
@@ -117,7 +121,23 @@ def test_interrupted_write_leaves_no_file(tmp_path):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        write_video(out, interrupted(), fps=50)
+        write_video(out, interrupted(), fps=50, encoder=encoder)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_encoder_process_failure_is_reported_and_leaves_no_file(tmp_path, monkeypatch):
+    """A child that cannot encode (here: an unknown fps it cannot parse) fails the write cleanly."""
+    import render.video as video
+
+    out = tmp_path / "child.mp4"
+    real = video._ProcessSink.__init__
+
+    def broken_init(self, path, width, height, fps, audio, sample_rate):
+        real(self, path, width, height, fps, audio, sample_rate=-1)  # AAC refuses a negative rate
+
+    monkeypatch.setattr(video._ProcessSink, "__init__", broken_init)
+    with pytest.raises(RuntimeError, match="encoder process failed"):
+        write_video(out, gradient_frames(30), fps=50, encoder="process")
     assert list(tmp_path.iterdir()) == []
 
 

@@ -5,7 +5,6 @@
 uniform vec3 u_eye;             // camera position, mm
 uniform vec3 u_key_direction;   // towards the key light, unit
 uniform vec3 u_fill_direction;  // towards the fill light, unit
-uniform vec4 u_clip_plane;      // keep points with dot(plane, (p, 1)) >= 0
 uniform float u_alpha;          // base opacity
 uniform float u_rim;            // how much the silhouette rim adds to opacity and brightness
 uniform float u_specular;       // specular strength
@@ -20,9 +19,6 @@ in vec4 v_colour;
 out vec4 f_colour;
 
 void main() {
-    if (dot(u_clip_plane, vec4(v_world, 1.0)) < 0.0) {
-        discard;
-    }
     vec3 view = normalize(u_eye - v_world);
     vec3 normal = normalize(v_normal);
     if (!gl_FrontFacing) {
