@@ -102,11 +102,173 @@ def emit(args, text: str) -> None:
 
 
 def register_timing(sub, parent) -> None:
-    return None
+    def rate_and_rules(p):
+        p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast)")
+        p.add_argument("--rules", metavar="DIR", help="folder with alternative durations.rules, targets.rules "
+                       "or lags.rules (each file found there replaces the shipped one; env INTRAORAL_RULES)")
+
+    p = sub.add_parser("timeline", parents=[parent], help="Swedish text -> timed phones, syllables and words")
+    add_text_arguments(p)
+    p.add_argument("--format", choices=("json", "textgrid", "textgrid-short", "pho"), default="json")
+    p.add_argument("-o", "--output", metavar="FILE", help="write to FILE instead of standard output")
+    rate_and_rules(p)
+    p.set_defaults(run=run_timeline)
+
+    p = sub.add_parser("trajectories", parents=[parent],
+                       help="text or a timing file -> articulatory trajectories JH TB TD TT TA TW at 100 Hz")
+    add_text_arguments(p, required=False)
+    p.add_argument("--timing", metavar="FILE", help="phone timing (.json, .TextGrid, .pho) instead of text")
+    p.add_argument("-o", "--output", metavar="FILE", help="FILE.csv, .json or .npz (default: CSV on standard output)")
+    rate_and_rules(p)
+    p.set_defaults(run=run_trajectories)
+
+    p = sub.add_parser("plot", parents=[parent], help="plot trajectories, one panel per parameter (PNG)")
+    add_text_arguments(p, required=False)
+    p.add_argument("--trajectories", metavar="FILE", help="trajectories (.csv, .json, .npz) instead of text")
+    p.add_argument("--timing", metavar="FILE",
+                   help="phone timing to label the time axis (a .csv trajectory file carries none)")
+    p.add_argument("-o", "--output", metavar="FILE.png", required=True)
+    rate_and_rules(p)
+    p.set_defaults(run=run_plot)
+
+    p = sub.add_parser("rules", parents=[parent], help="check the timing and trajectory rule files")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files to check")
+    p.set_defaults(run=run_rules)
+
+
+def use_rules_folder(args) -> None:
+    """Point the rule loader at ``--rules DIR`` (via INTRAORAL_RULES) when given."""
+    folder = getattr(args, "rules", None)
+    if folder:
+        import os
+
+        if not Path(folder).is_dir():
+            raise IntraoralError(f"{folder}: --rules expects a folder of rule files")
+        os.environ["INTRAORAL_RULES"] = str(folder)
+
+
+def timeline_from_args(args):
+    """The Timeline from ``--timing FILE`` or from the text through the front end and duration rules."""
+    from synth.timing import build_timeline, check_rate
+
+    check_rate(args.rate)
+    timing = getattr(args, "timing", None)
+    text_given = args.text is not None or args.text_file is not None
+    if timing is not None:
+        if text_given:
+            raise IntraoralError("give either TEXT or --timing FILE, not both")
+        from synth.formats import read_timeline
+
+        return read_timeline(timing)
+    text = read_text_argument(args)
+    if text is None:
+        raise IntraoralError("no input: pass TEXT, --text-file FILE or --timing FILE")
+    from synth.frontend import analyse
+
+    return build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
+
+
+def trajectories_with_warnings(timeline):
+    """Build trajectories, printing each clamping warning as one line on stderr."""
+    import warnings
+
+    from synth.trajectory import build_trajectories
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        traj = build_trajectories(timeline)
+    for w in caught:
+        print(f"intraoral: warning: {w.message}", file=sys.stderr)
+    return traj
+
+
+def run_timeline(args) -> int:
+    from synth.formats import timeline_to_text
+
+    use_rules_folder(args)
+    timeline = timeline_from_args(args)
+    emit(args, timeline_to_text(timeline, args.format))
+    return 0
+
+
+def run_trajectories(args) -> int:
+    from synth.formats import trajectories_to_csv, write_trajectories
+
+    use_rules_folder(args)
+    if args.output:
+        from synth.atomic import check_writable
+
+        check_writable(args.output)
+    traj = trajectories_with_warnings(timeline_from_args(args))
+    if args.output:
+        write_trajectories(traj, args.output)
+        info(args, f"wrote {traj.n_frames} frames ({traj.times_s[-1]:.2f} s) to {args.output}")
+    else:
+        sys.stdout.write(trajectories_to_csv(traj))
+    return 0
+
+
+def run_plot(args) -> int:
+    from render.plot import plot_trajectories
+    from synth.atomic import check_writable
+
+    use_rules_folder(args)
+    check_writable(args.output)
+    timeline = None
+    if args.trajectories is not None:
+        if args.text is not None or args.text_file is not None:
+            raise IntraoralError("give either TEXT or --trajectories FILE, not both")
+        from synth.formats import read_timeline, read_trajectories
+
+        traj = read_trajectories(args.trajectories)
+        if args.timing is not None:
+            timeline = read_timeline(args.timing)
+        title = Path(args.trajectories).name
+    else:
+        timeline = timeline_from_args(args)
+        traj = trajectories_with_warnings(timeline)
+        title = read_text_argument(args) if args.timing is None else Path(args.timing).name
+    plot_trajectories(traj, args.output, timeline=timeline, title=title)
+    info(args, f"wrote {args.output}")
+    return 0
+
+
+def run_rules(args) -> int:
+    from rules.loader import check_rules, load_duration_rules, load_lag_rules, load_target_rules
+
+    use_rules_folder(args)
+    paths = check_rules()
+    targets, lags, durations = load_target_rules(), load_lag_rules(), load_duration_rules()
+    counts = {"durations.rules": f"{len(durations.inherent)} inherent, {len(durations.factors)} factor rules, "
+                                 f"{len(durations.pauses_ms)} pauses",
+              "targets.rules": f"{len(targets.blocks)} phone blocks, "
+                               f"{sum(len(b.targets) for b in targets.blocks)} parameter targets",
+              "lags.rules": f"{len(lags.lags)} lag, {len(lags.reaches)} reach rules"}
+    for path in paths:
+        print(f"{path}: ok ({counts[path.name]})")
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------
 # Tongue model: model build/info, epg
+
+
+def register_formats(sub, parent) -> None:
+    p = sub.add_parser("convert", parents=[parent],
+                       help="convert a timeline (.json/.TextGrid/.pho) or trajectories (.csv/.json/.npz) file")
+    p.add_argument("input", metavar="INPUT", help="timeline or trajectory file (type from the extension)")
+    p.add_argument("-o", "--output", metavar="OUTPUT", required=True, help="output file (type from the extension)")
+    p.add_argument("--format", choices=("json", "textgrid", "textgrid-short", "pho"), default=None,
+                   help="timeline output format (default: from OUTPUT's extension)")
+    p.set_defaults(run=run_convert)
+
+
+def run_convert(args) -> int:
+    from synth.formats import convert_file
+
+    kind = convert_file(args.input, args.output, fmt=args.format)
+    info(args, f"wrote {kind} to {args.output}")
+    return 0
 
 
 def register_model(sub, parent) -> None:
@@ -118,7 +280,85 @@ def register_model(sub, parent) -> None:
 
 
 def register_fit(sub, parent) -> None:
-    return None
+    fit = sub.add_parser("fit", parents=[parent], help="fit the model: EPG tuning of targets, LCA weight extraction")
+    fit_sub = fit.add_subparsers(dest="fit_command", metavar="WHAT")
+
+    p = fit_sub.add_parser("lca", parents=[parent],
+                           help="extract weights from a corpus of shapes and activations (ordered LCA, Eq. 2)")
+    p.add_argument("corpus", metavar="CORPUS.npz",
+                   help="arrays shapes (n,420,3) mm, activations (n,6); optional reference, directions")
+    p.add_argument("-o", "--output", metavar="FILE.npz", required=True, help="weights file to write")
+    p.add_argument("--model", metavar="FILE", help="model file for reference shape and directions "
+                   "(default: the shipped speaker)")
+    p.set_defaults(run=run_fit_lca)
+
+    p = fit_sub.add_parser("epg", parents=[parent],
+                           help="tune consonant targets against a natural EPG pattern (paper section 6)")
+    p.add_argument("--phones", default="t,d,n,s,l,k", help="comma-separated consonants (default t,d,n,s,l,k)")
+    p.add_argument("--reference", metavar="FILE", default=None,
+                   help="natural EPG patterns (default ../shared/reference/epg_mocha_msak0.tsv beside the repo)")
+    p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
+    p.add_argument("--vowel", default="a", help="context vowel of the /VCV/ unit (default a)")
+    p.add_argument("--no-classes", action="store_true",
+                   help="minimise the electrode error alone, without keeping each phone's contact class")
+    p.add_argument("--quick", action="store_true",
+                   help="a lighter search (3 values per parameter from step 0.4 down to 0.05) for quick looks")
+    p.add_argument("--write", action="store_true", help="write the tuned targets into the target rule file")
+    p.add_argument("-o", "--output", metavar="FILE.json", help="also write the report as JSON")
+    p.set_defaults(run=run_fit_epg)
+
+    fit.set_defaults(run=lambda args: _fit_usage(fit))
+
+    p = sub.add_parser("ema", parents=[parent], help="EMA coil tracks (CSV) -> parameter trajectories (section 7)")
+    p.add_argument("ema_file", metavar="FILE.csv", help="EMA CSV: '# rate_hz=R' line, then header with "
+                   "J_x,J_y,T1_x,T1_y,T2_x,T2_y,T3_x,T3_y (cm, relative to rest)")
+    p.add_argument("-o", "--output", metavar="FILE", required=True,
+                   help="trajectory file to write (.csv, .json or .npz)")
+    p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
+    p.add_argument("--mapping", choices=("lsq", "paper"), default="lsq",
+                   help="lsq: joint least squares over all tongue coils (default); paper: one coil per parameter")
+    p.add_argument("--tw0", type=float, default=None, help="TW = TW0 + k*TD: TW0 (default from ema module)")
+    p.add_argument("--tw-k", type=float, default=None, help="TW = TW0 + k*TD: k < 0 (default from ema module)")
+    p.set_defaults(run=run_ema)
+
+
+def _fit_usage(parser) -> int:
+    parser.print_help(sys.stderr)
+    return 2
+
+
+def _load_model_option(args):
+    from synth.model import load_model
+
+    return load_model(args.model) if getattr(args, "model", None) else load_model()
+
+
+def run_fit_lca(args) -> int:
+    from synth.lca import lca_from_corpus, write_weights
+    from synth.types import PARAMETERS
+
+    model = _load_model_option(args) if args.model else None
+    result = lca_from_corpus(args.corpus, model=model)
+    write_weights(args.output, result)
+    lines = ["parameter  explained  mean_weight  max_weight"]
+    for g, name in enumerate(PARAMETERS):
+        w = result.weights[g]
+        lines.append(f"{name:<9}  {100 * result.explained[g]:8.2f}%  {w.mean():11.4f}  {w.max():10.4f}")
+    lines.append(f"residual RMS {result.residual_rms_mm:.6f} mm; weights written to {args.output}")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
+def run_fit_epg(args) -> int:
+    from synth.tuning import run_tuning_command
+
+    return run_tuning_command(args)
+
+
+def run_ema(args) -> int:
+    from synth.ema import run_ema_command
+
+    return run_ema_command(args)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -126,7 +366,74 @@ def register_fit(sub, parent) -> None:
 
 
 def register_audio(sub, parent) -> None:
-    return None
+    p = sub.add_parser("audio", parents=[parent],
+                       help="Swedish text (or a timing file) -> speech audio (.wav or .flac)")
+    add_text_arguments(p, required=False)
+    p.add_argument("--timing", metavar="FILE",
+                   help="speak this timeline (.json, .TextGrid or .pho) with the formant voice instead of text")
+    p.add_argument("-o", "--output", metavar="OUT", required=True, help="output audio file: .wav or .flac")
+    p.add_argument("--voice", choices=("formant", "espeak"), default="formant",
+                   help="formant: the built-in Klatt-style voice (default); espeak: espeak-ng's own voice")
+    p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast; default 1)")
+    p.add_argument("--sample-rate", type=int, default=None, metavar="HZ",
+                   help="output sample rate in Hz (default 22050 for the formant voice, espeak's own for espeak)")
+    p.set_defaults(run=run_audio)
+
+
+def audio_for_arguments(args):
+    """(samples, rate, timeline) for the ``audio`` command's arguments: the same Timeline the
+    ``timeline`` command gives for the same text and options (analyse -> build_timeline)."""
+    import math
+
+    from synth.audio import DEFAULT_SAMPLE_RATE, formant_voice
+
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise IntraoralError(f"--rate must be a positive number, got {args.rate}")
+    if args.sample_rate is not None and not 8000 <= args.sample_rate <= 96000:
+        raise IntraoralError(f"--sample-rate {args.sample_rate}: expected a rate between 8000 and 96000 Hz")
+    if args.timing is not None:
+        if args.text is not None or args.text_file is not None:
+            raise IntraoralError("give either TEXT/--text-file or --timing, not both")
+        if args.voice != "formant":
+            raise IntraoralError("--timing works with the formant voice only (espeak makes its own timing)")
+        from synth.formats import read_timeline
+
+        timeline = read_timeline(args.timing)
+        rate = args.sample_rate or DEFAULT_SAMPLE_RATE
+        return formant_voice(timeline, sample_rate=rate), rate, timeline
+    text = read_text_argument(args)
+    if text is None:
+        raise IntraoralError("no text given: pass TEXT, '-' for standard input, --text-file FILE or --timing FILE")
+    if args.voice == "espeak":
+        from synth.espeak_voice import espeak_voice
+
+        samples, rate, timeline = espeak_voice(text)
+        if args.sample_rate is not None and args.sample_rate != rate:
+            from scipy.signal import resample_poly
+
+            divisor = math.gcd(args.sample_rate, rate)
+            samples = resample_poly(samples, args.sample_rate // divisor, rate // divisor).astype("float32")
+            rate = args.sample_rate
+        return samples, rate, timeline
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+
+    timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
+    rate = args.sample_rate or DEFAULT_SAMPLE_RATE
+    return formant_voice(timeline, sample_rate=rate), rate, timeline
+
+
+def run_audio(args) -> int:
+    from synth.atomic import check_writable
+    from synth.audio import AUDIO_SUFFIXES, write_audio
+
+    if Path(args.output).suffix.lower() not in AUDIO_SUFFIXES:
+        raise IntraoralError(f"{args.output}: audio output must end in .wav or .flac")
+    check_writable(args.output)
+    samples, rate, _ = audio_for_arguments(args)
+    write_audio(args.output, samples, rate)
+    info(args, f"wrote {args.output} ({len(samples) / rate:.2f} s at {rate} Hz, {args.voice} voice)")
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------
@@ -263,10 +570,21 @@ def register_synth(sub, parent) -> None:
     p.set_defaults(run=run_demo)
 
 
+def check_video_arguments(args) -> None:
+    """Refuse bad video options and a missing EGL before any synthesis work is done."""
+    from render.gl import create_context
+    from render.video import check_video_options
+
+    check_video_options(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
+                        frames_dir=args.frames)
+    create_context().release()
+
+
 def run_synth(args) -> int:
     from synth import pipeline
 
     text = read_text_argument(args)
+    check_video_arguments(args)
     if args.timing is not None:
         if text is not None:
             raise IntraoralError("give either TEXT or --timing (with --audio), not both")
@@ -306,7 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[parent],
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for register in (register_frontend, register_timing, register_model, register_fit,
+    for register in (register_frontend, register_timing, register_formats, register_model, register_fit,
                      register_audio, register_render, register_synth):
         register(sub, parent)
     return parser
