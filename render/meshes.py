@@ -51,8 +51,9 @@ class SurfaceBuffers:
     """
 
     def __init__(self, ctx, program, vertices: np.ndarray, faces: np.ndarray, colours, *,
-                 dynamic: bool = False):
+                 dynamic: bool = False, fixed_normal=None):
         self.faces = np.ascontiguousarray(faces, dtype=np.int32)
+        self.fixed_normal = None if fixed_normal is None else np.asarray(fixed_normal, dtype=np.float32)
         self.n_vertices = int(np.asarray(vertices).shape[0])
         self.colours = np.broadcast_to(np.asarray(colours, dtype=np.float32), (self.n_vertices, 4)).copy()
         data = self._pack(np.asarray(vertices, dtype=np.float32))
@@ -62,7 +63,11 @@ class SurfaceBuffers:
                                     index_buffer=self.ibo, index_element_size=4)
 
     def _pack(self, vertices: np.ndarray) -> np.ndarray:
-        return interleave(vertices, vertex_normals(vertices, self.faces), self.colours)
+        if self.fixed_normal is not None:  # a flat mesh (the midsagittal section)
+            normals = np.broadcast_to(self.fixed_normal, vertices.shape)
+        else:
+            normals = vertex_normals(vertices, self.faces)
+        return interleave(vertices, normals, self.colours)
 
     def update(self, vertices: np.ndarray) -> None:
         """Upload new positions [shape=(n_vertices, 3)] mm with freshly computed smooth normals."""
@@ -85,3 +90,82 @@ def disc(segments: int = 20) -> tuple[np.ndarray, np.ndarray]:
     k = np.arange(segments)
     faces = np.stack([np.zeros(segments, dtype=np.int64), 1 + k, 1 + (k + 1) % segments], axis=1)
     return verts, faces.astype(np.int32)
+
+
+class MidsagittalSection:
+    """The tongue's cut face in the midsagittal plane, for the sagittal cut-away view.
+
+    The model's tongue is a surface (open underneath behind the tip), so cutting it shows only a
+    thin rim. This fills the section like an anatomical drawing: a strip between the midline of
+    the upper surface (root to tip) and a floor line running from the root's lowest point to the
+    underside behind the tip, then along the underside's midline to the tip. Its points are fixed
+    linear combinations of tongue vertices (``points = combination @ vertices``), so it follows
+    the tongue in every frame at the cost of one small matrix product.
+
+    Needs the model's ``plane_of_vertex`` (1 = root .. tip) and ``underside`` fields;
+    :meth:`from_model` returns ``None`` without them.
+    """
+
+    def __init__(self, combination: np.ndarray, faces: np.ndarray, shade: np.ndarray):
+        self.combination = combination.astype(np.float32)  # (n_points, n_vertices)
+        self.faces = faces.astype(np.int32)
+        self.shade = shade.astype(np.float32)  # brightness factor per point (surface lighter)
+
+    @classmethod
+    def from_model(cls, model) -> "MidsagittalSection | None":
+        planes = getattr(model, "plane_of_vertex", None)
+        underside = getattr(model, "underside", None)
+        if planes is None or underside is None:
+            return None
+        planes, underside = np.asarray(planes), np.asarray(underside, dtype=bool)
+        rest = np.asarray(model.rest_vertices, dtype=np.float64)
+        n_vertices = len(rest)
+        if planes.shape != (n_vertices,) or underside.shape != (n_vertices,):
+            return None
+        order = np.unique(planes)
+        if len(order) < 3:
+            return None
+
+        def midline(mask: np.ndarray) -> np.ndarray | None:
+            """Row of weights: the point on y = 0 between the two vertices nearest the midline."""
+            idx = np.nonzero(mask)[0]
+            if len(idx) < 2:
+                return None
+            left, right = idx[rest[idx, 1] < 0], idx[rest[idx, 1] >= 0]
+            row = np.zeros(n_vertices)
+            if len(left) == 0 or len(right) == 0:
+                row[idx[np.argmin(np.abs(rest[idx, 1]))]] = 1.0
+                return row
+            a, b = left[np.argmax(rest[left, 1])], right[np.argmin(rest[right, 1])]
+            ya, yb = rest[a, 1], rest[b, 1]
+            w = 0.5 if yb == ya else (0.0 - ya) / (yb - ya)
+            row[a], row[b] = 1.0 - w, w
+            return row
+
+        tops = [midline((planes == p) & ~underside) for p in order]
+        unders = [midline((planes == p) & underside) for p in order]
+        if any(t is None for t in tops):
+            return None
+        first_under = next((k for k, u in enumerate(unders) if u is not None), None)
+        if first_under is None or first_under == 0:
+            return None
+        bottoms = []
+        for k in range(len(order)):
+            if unders[k] is not None:
+                bottoms.append(unders[k])
+            else:  # the floor line from the root's lowest point to the first underside point
+                t = k / first_under
+                bottoms.append((1.0 - t) * tops[0] + t * unders[first_under])
+        combination = np.vstack(tops + bottoms)
+        n = len(order)
+        faces = []
+        for k in range(n - 1):
+            faces += [(k, k + 1, n + k + 1), (k, n + k + 1, n + k)]
+        shade = np.concatenate([np.full(n, 1.08), np.full(n, 0.78)])
+        return cls(combination, np.array(faces), shade)
+
+    def points(self, vertices: np.ndarray, y_mm: float = 0.05) -> np.ndarray:
+        """Section points [shape=(n_points, 3)] mm for tongue ``vertices``, placed at ``y = y_mm``."""
+        p = self.combination @ np.asarray(vertices, dtype=np.float32)
+        p[:, 1] = y_mm
+        return p

@@ -10,7 +10,8 @@ Views
     From the speaker's left with the near half (y < 0) cut away along the midsagittal plane: the
     classic intraoral picture, lips on the left. The tongue's cut face shows as a flat section.
 ``three-quarter``
-    From the front left and a little above, looking into the mouth through the translucent palate.
+    From the left, a little in front and above, looking down on the tongue through the translucent
+    palate.
 ``palate``
     From below, looking up at the palate (front at the top): the 62 EPG electrodes as small discs,
     lit on contact, with the tongue as a translucent ghost and the lower jaw left out.
@@ -26,7 +27,7 @@ import numpy as np
 from synth.errors import IntraoralError
 
 from .gl import create_context
-from .meshes import SurfaceBuffers, disc
+from .meshes import MidsagittalSection, SurfaceBuffers, disc
 
 VIEWS: tuple[str, ...] = ("sagittal", "three-quarter", "palate")
 MAX_SIZE = 4096
@@ -38,11 +39,11 @@ DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
 """A dark slate: translucent tissue and lit electrodes read well against it."""
 
 # Colours (RGB 0..1) and opacities of the tissues.
-TONGUE_RGBA = (0.80, 0.34, 0.37, 1.0)
-TONGUE_SECTION = (0.60, 0.19, 0.23)
-PALATE_RGBA = (0.93, 0.66, 0.66, 0.30)
-TEETH_RGBA = (0.96, 0.94, 0.86, 0.85)
-JAW_RGBA = (0.86, 0.80, 0.70, 0.22)
+TONGUE_RGBA = (0.84, 0.38, 0.40, 1.0)
+TONGUE_SECTION = (0.66, 0.22, 0.26)
+PALATE_RGBA = (0.93, 0.64, 0.64, 0.26)
+TEETH_RGBA = (0.90, 0.87, 0.78, 0.62)
+JAW_RGBA = (0.82, 0.76, 0.68, 0.12)
 ELECTRODE_OFF = (0.42, 0.44, 0.48)
 ELECTRODE_ON = (1.00, 0.72, 0.10)
 
@@ -73,15 +74,20 @@ class ViewSpec:
     show_electrodes: bool = False
     tongue_ghost: bool = False
     """Translucent tongue (the palate view shows the palate and electrodes through it)."""
+    frame_palate_only: bool = False
+    """Fit the camera to the palate and upper teeth alone (the palate view), not the whole mouth."""
+    section: bool = False
+    """Fill the tongue's cut face in the midsagittal plane (the sagittal view)."""
 
 
 VIEW_SPECS: dict[str, ViewSpec] = {
     "sagittal": ViewSpec(toward_eye=(0.0, -1.0, 0.0), up=(0.0, 0.0, 1.0), fov_y_deg=16.0,
-                         clip_plane=(0.0, 1.0, 0.0, 0.0)),
-    "three-quarter": ViewSpec(toward_eye=(-0.80, -0.80, 0.45), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
+                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True),
+    "three-quarter": ViewSpec(toward_eye=(-0.50, -1.00, 0.80), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
                               clip_plane=None),
     "palate": ViewSpec(toward_eye=(0.0, 0.0, -1.0), up=(-1.0, 0.0, 0.0), fov_y_deg=20.0,
-                       clip_plane=None, show_jaw=False, show_electrodes=True, tongue_ghost=True),
+                       clip_plane=None, show_jaw=False, show_electrodes=True, tongue_ghost=True,
+                       frame_palate_only=True),
 }
 
 
@@ -150,21 +156,33 @@ def fit_camera(points: np.ndarray, spec: ViewSpec, aspect: float, margin: float 
                   aspect=aspect, near=near, far=far)
 
 
+def parameter_ranges(model) -> np.ndarray:
+    """Activation range per parameter [shape=(6, 2)] (min, max) from the model's parameter table;
+    -1..1 where the table does not say."""
+    ranges = np.tile([-1.0, 1.0], (6, 1))
+    for g, row in enumerate(list(getattr(model, "parameter_table", None) or [])[:6]):
+        try:
+            ranges[g] = float(row["min"]), float(row["max"])
+        except (KeyError, TypeError, ValueError):
+            continue
+    return ranges
+
+
 def framing_points(model) -> np.ndarray:
-    """Points the fixed camera must keep in view [shape=(n, 3)] mm: palate, the jaw at rest and at
-    JH = -1 and +1, and the tongue at rest and at each parameter's extremes (A = -1 and +1 one at a
-    time)."""
+    """Points the fixed camera must keep in view [shape=(n, 3)] mm: the palate, the jaw at rest
+    and at the ends of JH's range, and the tongue at rest and at each parameter's extremes (one at
+    a time, ranges from the model's parameter table)."""
+    ranges = parameter_ranges(model)
     rest = np.asarray(model.rest_vertices, dtype=np.float64)
     jaw = np.asarray(model.jaw_vertices, dtype=np.float64)
     parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64), jaw]
-    rotations, translations = model.jaw_transform(np.array([-1.0, 1.0]))  # jaw closed and fully open
+    rotations, translations = model.jaw_transform(ranges[0].copy())
     parts += [jaw @ np.asarray(R).T + np.asarray(t) for R, t in zip(rotations, translations)]
     weights = getattr(model, "weights", None)
     directions = getattr(model, "directions", None)
     if weights is not None and directions is not None:
         offsets = np.asarray(weights)[:, :, None] * np.asarray(directions)  # (6, 420, 3)
-        parts += [rest + offsets.reshape(-1, *rest.shape)[g] * sign
-                  for g in range(offsets.shape[0]) for sign in (-1.0, 1.0)]
+        parts += [rest + offsets[g] * ranges[g, k] for g in range(min(6, offsets.shape[0])) for k in (0, 1)]
     return np.vstack(parts)
 
 
@@ -304,7 +322,8 @@ class Renderer:
                 color_attachments=[ctx.renderbuffer(size, components=4)],
                 depth_attachment=ctx.depth_renderbuffer(size))
 
-        self.camera = fit_camera(framing_points(model), self.spec, self.width / self.height)
+        points = np.asarray(model.palate_vertices) if self.spec.frame_palate_only else framing_points(model)
+        self.camera = fit_camera(points, self.spec, self.width / self.height)
         self._surface = load_program(ctx, "surface")
         ctx.enable_direct(GL_CLIP_DISTANCE0)
         self._tongue = SurfaceBuffers(ctx, self._surface, model.rest_vertices, model.faces, TONGUE_RGBA,
@@ -313,6 +332,13 @@ class Renderer:
                                       _part_colours(teeth_mask(model, "palate"), PALATE_RGBA, TEETH_RGBA))
         self._jaw = SurfaceBuffers(ctx, self._surface, model.jaw_vertices, model.jaw_faces,
                                    _part_colours(teeth_mask(model, "jaw"), JAW_RGBA, TEETH_RGBA))
+        self._section = MidsagittalSection.from_model(model) if self.spec.section else None
+        if self._section is not None:
+            colours = np.concatenate([np.asarray(TONGUE_SECTION)[None] * self._section.shade[:, None],
+                                      np.ones((len(self._section.shade), 1))], axis=1)
+            self._section_mesh = SurfaceBuffers(ctx, self._surface, self._section.points(model.rest_vertices),
+                                                self._section.faces, colours, dynamic=True,
+                                                fixed_normal=(0.0, -1.0, 0.0))
         self._setup_uniforms()
         self._electrodes = self._electrode_buffers() if self.spec.show_electrodes else None
 
@@ -445,6 +471,10 @@ class Renderer:
         else:
             self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
                                section=cut)
+            if self._section is not None:
+                self._section_mesh.update(self._section.points(vertices))
+                self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
+                                   shininess=8.0, section=False)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
