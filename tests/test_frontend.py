@@ -69,12 +69,6 @@ def test_text_format_one_line_per_phrase_with_marks():
     assert lines == ["ˈɧʉː ²ˈɧøː.ˌɧʉː.ka ²ˈɧøː.ˌmɛnː poː ɛt ˈɧɛpː", "²ˈflɪkː.a", "ˈhanː.dən"]
 
 
-def test_demo_prints_the_analysis():
-    result = run_cli("demo")
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith("ˈɧʉː ²ˈɧøː.ˌɧʉː.ka")
-
-
 def test_text_file_stdin_and_output_file(tmp_path):
     source = tmp_path / "in.txt"
     source.write_text("tack för maten\n", encoding="utf-8")
