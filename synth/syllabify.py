@@ -468,6 +468,47 @@ def retroflex_fusion(phones: list[str], stresses: list[int] | None = None) -> li
     return fused
 
 
+def stresses_primary(syllables: list[Syllable]) -> int:
+    """Index of the syllable with primary stress (0 when there is none)."""
+    return next((i for i, s in enumerate(syllables) if s.stress == 1), 0)
+
+
+def _reduce_final(syllables: list[Syllable]) -> None:
+    """``[unstressed-final]``: the vowel of an unstressed last syllable (borde: ɛ -> ə)."""
+    final = repair_rules()["unstressed-final"]
+    last = syllables[-1]
+    if not last.stress:
+        v = vowel_index(last)
+        if (last.phones[v],) in final:
+            last.phones[v] = final[(last.phones[v],)][0]
+
+
+_CONSONANT_LETTERS = set("bcdfghjklmnpqrstvwxz")
+
+
+def _pretonic_o(word: str, phones: list[str], stresses: list[int]) -> None:
+    """``[pretonic-o]``: an unstressed ɔ spelt o in an open syllable before the primary stress
+    (polis, problem, kontor... but not kommun) becomes ʊ. Spelling and phones are aligned by vowels."""
+    rule = repair_rules()["pretonic-o"]
+    letters = [i for i, c in enumerate(word) if c in _VOWEL_LETTERS]
+    vowels = [i for i, p in enumerate(phones) if is_vowel(p)]
+    if len(letters) != len(vowels) or 1 not in stresses:
+        return
+    primary = stresses.index(1)
+    for letter_pos, phone_pos in zip(letters, vowels):
+        if phone_pos >= primary:
+            break
+        if word[letter_pos] != "o" or stresses[phone_pos] or (phones[phone_pos],) not in rule:
+            continue
+        following = ""
+        for c in word[letter_pos + 1:]:
+            if c not in _CONSONANT_LETTERS:
+                break
+            following += c
+        if len(following) == 1 or (len(following) == 2 and following[1] in "lr" and following[0] != following[1]):
+            phones[phone_pos] = rule[(phones[phone_pos],)][0]
+
+
 def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int | None, bool]:
     """Syllables and accent of ``word`` from espeak-ng's tokens, repaired by ``rules/repair.txt``.
 
@@ -491,7 +532,12 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
             longer = rules["lengthen"].get((phones[v],))
             if longer:
                 phones[v] = longer[0]
-    # one primary stress: later primaries become secondary; none at all -> first syllable
+    if not any(stresses):
+        # espeak-ng leaves its unstressed function words without any mark (och, på, jag)
+        syllables = syllabify(phones, stresses)
+        _reduce_final(syllables)
+        return syllables, None, switched
+    # one primary stress: later primaries become secondary; only secondaries -> the first is primary
     seen = False
     for i, s in enumerate(stresses):
         if s == 1:
@@ -499,11 +545,14 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
                 stresses[i] = 2
             seen = True
     if not seen:
-        first = next(i for i, p in enumerate(phones) if is_vowel(p))
-        stresses[first] = 1
+        stresses[next(i for i, s in enumerate(stresses) if s)] = 1
+    _pretonic_o(word, phones, stresses)
     syllables = syllabify(phones, stresses)
     schwa = repair_rules()["stressed-schwa"]
     shorten = repair_rules()["shorten"]
+    last = syllables[-1]
+    if last.stress == 2 and is_vowel(last.phones[-1]) and len(syllables) - 1 >= stresses_primary(syllables) + 2:
+        last.stress = 0  # espeak-ng's rhythmic secondary stress on an open last syllable (människa)
     for syllable in syllables:
         v = vowel_index(syllable)
         if syllable.stress and (syllable.phones[v],) in schwa:
@@ -514,12 +563,7 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
                 syllable.stress = 2  # a closed long syllable keeps its length: a compound part (-het, -lek)
             else:
                 syllable.phones[v] = shorten[(syllable.phones[v],)][0]
-    last = syllables[-1]
-    final = rules["unstressed-final"]
-    if not last.stress:
-        v = vowel_index(last)
-        if (last.phones[v],) in final:
-            last.phones[v] = final[(last.phones[v],)][0]
+    _reduce_final(syllables)
     enforce_quantity(syllables)
     accent = choose_accent(word, syllables)
     return syllables, accent, switched
