@@ -205,6 +205,17 @@ def repair_rules() -> dict[str, dict[tuple[str, ...], tuple[str, ...]]]:
     return sections
 
 
+@lru_cache(maxsize=1)
+def final_stress_endings() -> tuple[str, ...]:
+    """The loanword endings of ``rules/stress.txt`` that take final stress."""
+    endings = []
+    for number, line in _rule_lines("stress.txt"):
+        if not line.isalpha() or line != line.lower():
+            raise IntraoralError(f"{rule_file('stress.txt')}:{number}:1: expected a lower-case ending")
+        endings.append(line)
+    return tuple(endings)
+
+
 @dataclass(frozen=True)
 class AccentRule:
     conditions: tuple[tuple[str, str], ...]
@@ -531,7 +542,8 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
         if v >= 0 and stresses[v] and (phones[i],) in long_before and not is_long(phones[v]):
             longer = rules["lengthen"].get((phones[v],))
             if longer:
-                phones[v] = longer[0]
+                # the retroflex came from an r: keep the lowered quality before r (hörn: œː, not øː)
+                phones[v] = rules["before-r"].get(longer, longer)[0]
     if not any(stresses):
         # espeak-ng leaves its unstressed function words without any mark (och, på, jag)
         syllables = syllabify(phones, stresses)
@@ -546,10 +558,20 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
             seen = True
     if not seen:
         stresses[next(i for i, s in enumerate(stresses) if s)] = 1
+    vowels = [i for i, p in enumerate(phones) if is_vowel(p)]
+    if len(vowels) >= 2 and word.endswith(final_stress_endings()) and stresses[vowels[-1]] != 1:
+        for i in vowels:
+            stresses[i] = 0
+        stresses[vowels[-1]] = 1
     _pretonic_o(word, phones, stresses)
+    primary = stresses.index(1)
+    schwa = rules["pretonic-schwa"]
+    for i in vowels:
+        if i < primary and not stresses[i] and (phones[i],) in schwa:
+            phones[i] = schwa[(phones[i],)][0]
     syllables = syllabify(phones, stresses)
-    schwa = repair_rules()["stressed-schwa"]
-    shorten = repair_rules()["shorten"]
+    schwa = rules["stressed-schwa"]
+    shorten = rules["shorten"]
     last = syllables[-1]
     if last.stress == 2 and is_vowel(last.phones[-1]) and len(syllables) - 1 >= stresses_primary(syllables) + 2:
         last.stress = 0  # espeak-ng's rhythmic secondary stress on an open last syllable (människa)

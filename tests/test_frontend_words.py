@@ -17,11 +17,12 @@ from synth.syllabify import format_word, from_espeak, parse_notation
 from synth.espeak_phonemes import phonemize_words
 
 DATA = Path(__file__).parent / "data" / "sv_words.tsv"
+HELD_OUT = Path(__file__).parent / "data" / "sv_words_heldout.tsv"
 
 
-def load_cases() -> list[tuple[str, str]]:
+def load_cases(path: Path = DATA) -> list[tuple[str, str]]:
     cases = []
-    for raw in DATA.read_text(encoding="utf-8").splitlines():
+    for raw in path.read_text(encoding="utf-8").splitlines():
         line = raw.split("#", 1)[0].strip()
         if line:
             word, expected = line.split("\t")
@@ -30,6 +31,7 @@ def load_cases() -> list[tuple[str, str]]:
 
 
 CASES = load_cases()
+HELD_OUT_CASES = load_cases(HELD_OUT)
 
 
 def test_list_is_large_and_well_formed():
@@ -41,9 +43,9 @@ def test_list_is_large_and_well_formed():
         assert format_word(syllables, accent) == expected.replace(" ", "")
 
 
-def _accuracy(got: dict[str, str]) -> tuple[float, list[str]]:
-    misses = [f"{w}: expected {e}, got {got[w]}" for w, e in CASES if got[w] != e]
-    return 1 - len(misses) / len(CASES), misses
+def _accuracy(got: dict[str, str], cases=CASES) -> tuple[float, list[str]]:
+    misses = [f"{w}: expected {e}, got {got[w]}" for w, e in cases if got[w] != e]
+    return 1 - len(misses) / len(cases), misses
 
 
 def test_front_end_gets_at_least_95_percent_right(capsys):
@@ -73,3 +75,25 @@ def test_rules_alone_without_the_lexicon(capsys):
         for m in misses:
             print("  " + m)
     assert accuracy >= 0.40
+
+
+def test_held_out_words_not_in_the_lexicon(capsys):
+    """Words the lexicon does not have: the rules' own accuracy on unseen words (reported, with a floor)."""
+    import lexicon
+
+    known = lexicon.project_lexicon()
+    assert len(HELD_OUT_CASES) >= 80
+    assert not [w for w, _ in HELD_OUT_CASES if w in known], "held-out words must stay out of the lexicon"
+    assert not set(w for w, _ in HELD_OUT_CASES) & set(w for w, _ in CASES)
+    for _, expected in HELD_OUT_CASES:
+        parse_notation(expected)
+    got = {}
+    for word, _ in HELD_OUT_CASES:
+        u = analyse(word)
+        got[word] = format_word(u.words[0].syllables, u.words[0].accent)
+    accuracy, misses = _accuracy(got, HELD_OUT_CASES)
+    with capsys.disabled():
+        print(f"\nheld-out words (not in the lexicon): {accuracy:.1%} of {len(HELD_OUT_CASES)} right; misses:")
+        for m in misses:
+            print("  " + m)
+    assert accuracy >= 0.60
