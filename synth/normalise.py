@@ -6,7 +6,8 @@
   cardinals (``123`` -> hundra tjugo tre), thousands with spaces (``10 000``), years 1100-2099
   (``1987`` -> nitton hundra åttio sju, ``2024`` -> två tusen tjugo fyra), decimals with a comma or a
   point (``3,14`` -> tre komma fjorton; after a leading zero or beyond two digits, digit by digit),
-  ordinals (``3:e`` -> tredje), clock times (``14:30`` -> fjorton trettio), a minus sign.
+  ordinals (``3:e`` -> tredje), clock times (``14:30`` or ``21.15`` -> tjugo ett femton: a point
+  followed by two digits after an hour 0-24 is a time, not a decimal), a minus sign.
 - Abbreviations of ``rules/abbreviations.txt`` are expanded (t.ex. -> till exempel); their dots
   are not phrase breaks. Short all-capital words the lexicon does not know are spelt out (SVT).
 - Punctuation ``. , ; : ! ? … ( ) [ ] { } – —`` and a free-standing ``-`` end a phrase; quotes,
@@ -79,7 +80,7 @@ def _scanner() -> re.Pattern:
     letter = r"(?:[^\W\d_][\u0300-\u036f]*)"
     return re.compile(
         rf"(?P<abbr>(?<![^\W\d_])(?:{abbrev_alt})(?![^\W\d_]))"
-        rf"|(?P<time>(?<![0-9])[0-9]{{1,2}}:[0-9]{{2}}(?![0-9]))"
+        rf"|(?P<time>(?<![0-9])(?:[01]?[0-9]|2[0-4])[:.][0-5][0-9](?![0-9]|[,.][0-9]))"
         rf"|(?P<ordinal>(?<![0-9])[0-9]{{1,2}}:[ae](?![^\W\d_]))"
         rf"|(?P<minus>(?:(?<=\s)|^)[-−](?=[0-9]))"
         rf"|(?P<number>(?:[0-9]{{1,3}}(?:[ \u00a0][0-9]{{3}}(?![0-9]))+|[0-9]+)(?:[,.][0-9]+)?)"
@@ -223,7 +224,7 @@ def normalise(text: str, *, known: Callable[[str], bool] | None = None) -> list[
         elif kind == "number":
             current.extend(Token(w, span) for w in read_number(piece))
         elif kind == "time":
-            hours, minutes = piece.split(":")
+            hours, minutes = re.split("[:.]", piece)
             words = cardinal(int(hours))
             if minutes != "00":
                 words += (digits(minutes) if minutes.startswith("0") else cardinal(int(minutes)))
