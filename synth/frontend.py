@@ -49,7 +49,15 @@ def _espeak_analysis(words: set[str]) -> None:
         return
     if len(_espeak_analyses) + len(missing) > _MAX_CACHED:
         _espeak_analyses.clear()
-    tokens = phonemize_words(missing)
+    lex = lexicon_package.project_lexicon()
+    compounds = {}
+    for word in missing:
+        found = _compound(word, lex)
+        if found is not None:
+            compounds[word] = found
+            _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in found[0]), found[1], "compound")
+    missing = [w for w in missing if w not in compounds]
+    tokens = phonemize_words(missing) if missing else {}
     for word in missing:
         syllables, accent, switched = from_espeak(word, tokens[word])
         if not syllables:
@@ -58,6 +66,66 @@ def _espeak_analysis(words: set[str]) -> None:
         else:
             source = "espeak-en" if switched else "espeak"
         _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in syllables), accent, source)
+
+
+MIN_COMPOUND_PART = 3
+"""Fewest letters of each part when an unknown word is split into two lexicon words."""
+
+
+def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
+    """An unknown word made of two accented project-lexicon words, ``first + second`` or
+    ``first + s + second`` (linking s: tidningsbud), spoken as a Swedish compound: the first part keeps
+    its primary stress, the second part's primary becomes secondary, accent 2, and r + dental fuse at
+    the joint (sommar + lov -> ...ˌɭoːv). The longest first part wins. ``None`` when there is no split.
+    """
+    n = len(word)
+    for cut in range(n - MIN_COMPOUND_PART, MIN_COMPOUND_PART - 1, -1):
+        first = lex.get(word[:cut])
+        if first is None or first.accent is None:
+            continue
+        for link in ("", "s"):
+            rest = word[cut:]
+            if link:
+                if not rest.startswith(link):
+                    continue
+                rest = rest[len(link):]
+            second = lex.get(rest)
+            if second is None or second.accent is None or len(rest) < MIN_COMPOUND_PART:
+                continue
+            head = first.fresh_syllables()
+            tail = second.fresh_syllables()
+            for syllable in tail:
+                if syllable.stress == 1:
+                    syllable.stress = 2
+            if link:
+                head[-1].phones.append(link)
+            _fuse_joint(head, tail)
+            syllables = head + tail
+            enforce_quantity(syllables)
+            return syllables, 2
+    return None
+
+
+def _fuse_joint(left: list[Syllable], right: list[Syllable]) -> None:
+    """r + t d n s l -> retroflex where two parts or words meet (in place); a long rː is left alone.
+
+    The r is taken up by the retroflex; dentals right after it become retroflex too (för stor)."""
+    rules = repair_rules()
+    last = left[-1].phones
+    first = right[0].phones
+    if last[-1] != "r" or not first:
+        return
+    target = rules["retroflex"].get(("r", phoneset.base_symbol(first[0])))
+    if not target:
+        return
+    first[0] = phoneset.lengthen(target[0]) if phoneset.is_long(first[0]) else target[0]
+    for k in range(1, len(first)):
+        new = rules["spread"].get((phoneset.base_symbol(first[k]),))
+        if not new:
+            break
+        first[k] = phoneset.lengthen(new[0]) if phoneset.is_long(first[k]) else new[0]
+    del last[-1]
+    enforce_quantity(left)
 
 
 def _spelt(word: str) -> tuple[list[Syllable], int | None]:
@@ -148,28 +216,11 @@ def _analyse(text: str, user_lexicons) -> Utterance:
 def _connected_retroflexion(words: list[Word]) -> None:
     """Across word boundaries inside a phrase: final r + initial t d n s l -> ʈ ɖ ɳ ʂ ɭ (in place).
 
-    ``är det`` -> ɛː ɖeː, ``för sent`` -> fœː ʂeːnt; the r is taken up by the retroflex. A long rː
+    ``är det`` -> æː ɖeː, ``för sent`` -> fœː ʂeːnt; the r is taken up by the retroflex. A long rː
     (dörr) is left alone. Dentals right after the new retroflex become retroflex too (för stor).
     """
-    rules = repair_rules()
-    fusion = rules["retroflex"]
-    spread = rules["spread"]
     for left, right in zip(words, words[1:]):
-        last = left.syllables[-1].phones
-        first = right.syllables[0].phones
-        if last[-1] != "r" or len(last) < 2 or not first:
-            continue
-        target = fusion.get(("r", phoneset.base_symbol(first[0])))
-        if not target:
-            continue
-        first[0] = phoneset.lengthen(target[0]) if phoneset.is_long(first[0]) else target[0]
-        for k in range(1, len(first)):
-            new = spread.get((phoneset.base_symbol(first[k]),))
-            if not new:
-                break
-            first[k] = phoneset.lengthen(new[0]) if phoneset.is_long(first[k]) else new[0]
-        del last[-1]
-        enforce_quantity(left.syllables)
+        _fuse_joint(left.syllables, right.syllables)
 
 
 def format_utterance(u: Utterance) -> str:

@@ -190,6 +190,7 @@ def words_of(text: str) -> list[list[str]]:
 def test_abbreviations_times_ordinals_and_symbols():
     assert words_of("t.ex. bl.a. kl. 14:30") == [["till", "exempel", "bland", "annat", "klockan", "fjorton", "trettio"]]
     assert words_of("den 3:e maj") == [["den", "tredje", "maj"]]
+    assert words_of("kl. 21.15") == [["klockan", "tjugo", "ett", "femton"]]
     assert words_of("25% & -5") == [["tjugo", "fem", "procent", "och", "minus", "fem"]]
     assert words_of("1990-talet") == [["nitton", "hundra", "nittio", "talet"]]
 
@@ -257,3 +258,11 @@ def test_readme_front_end_example_is_what_the_cli_prints():
     result = run_cli(*args)
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines() == expected
+
+
+def test_unknown_compounds_of_lexicon_words():
+    for word in ("dagbok", "framtid", "hemland"):
+        assert word not in lexicon.project_lexicon()
+    u = analyse("dagbok framtid hemland bilden")
+    assert format_utterance(u) == "²ˈdɑːɡ.ˌbuːk ²ˈframː.ˌtiːd ²ˈhɛmː.ˌlanːd ˈbɪlː.dən\n"
+    assert [w.source for w in u.words] == ["compound", "compound", "compound", "espeak"]  # bil+den: den is unaccented
