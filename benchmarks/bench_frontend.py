@@ -47,7 +47,7 @@ def cold() -> None:
 
 def main() -> None:
     texts = sentences(1000)
-    analyse("hej")  # load lexicon and rules, start espeak-ng
+    analyse(" ".join(sentences(200, seed=1)))  # load lexicon and rules, start espeak-ng, fill lru caches
     n = len(texts)
 
     cold()
