@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import os
+import unicodedata
 from pathlib import Path
 from typing import Iterable
 
@@ -134,10 +135,13 @@ def _spelt(word: str) -> tuple[list[Syllable], int | None]:
     names = lexicon_package.letter_names()
     syllables: list[Syllable] = []
     for letter in word:
-        entry = names.get(letter)
-        if entry is None:
-            raise IntraoralError(f"word {word!r}: no name for the letter {letter!r} (lexicon/letters.txt)")
-        syllables.extend(entry.fresh_syllables())
+        # a letter with no name of its own is spoken as its base letter (û -> u); one with no base is skipped
+        entry = names.get(letter) or names.get(unicodedata.normalize("NFD", letter)[0])
+        if entry is not None:
+            syllables.extend(entry.fresh_syllables())
+    if not syllables:
+        raise IntraoralError(f"word {word!r}: cannot find a pronunciation (no letter with a name in "
+                             "lexicon/letters.txt)")
     stressed = [s for s in syllables if s.stress]
     for s in stressed:
         s.stress = 2

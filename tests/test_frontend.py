@@ -266,3 +266,23 @@ def test_unknown_compounds_of_lexicon_words():
     u = analyse("dagbok framtid hemland bilden")
     assert format_utterance(u) == "²ˈdɑːɡ.ˌbuːk ²ˈframː.ˌtiːd ²ˈhɛmː.ˌlanːd ˈbɪlː.dən\n"
     assert [w.source for w in u.words] == ["compound", "compound", "compound", "espeak"]  # bil+den: den is unaccented
+
+
+def test_random_latin_letter_words_all_get_valid_pronunciations():
+    """2000 random 'words' of Latin letters (with diacritics): espeak-ng's every output maps into the
+    phone set, and each word comes out with valid syllables, stress, quantity and accent."""
+    import random
+
+    rng = random.Random(11)
+    letters = "abcdefghijklmnopqrstuvwxyzåäöéèüñçøæßàáíóúâêîôûëïœãõ"
+    words = ["".join(rng.choice(letters) for _ in range(rng.randint(1, 9))) for _ in range(2000)]
+    u = analyse(" ".join(words))
+    assert len(u.words) >= 2000
+    for word in u.words:
+        primaries = [s for s in word.syllables if s.stress == 1]
+        assert word.syllables and len(primaries) <= 1
+        assert (word.accent is None) == (not primaries)
+        for syllable in word.syllables:
+            assert sum(phoneset.is_vowel(p) for p in syllable.phones) == 1
+            assert all(phoneset.is_phone(p) for p in syllable.phones)
+            assert not syllable.stress or has_quantity(syllable)
