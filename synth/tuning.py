@@ -34,6 +34,10 @@ CONTACT_THRESHOLD = 0.5
 SEARCH_SPAN = 0.4
 SEARCH_LEVELS: tuple[tuple[int, float], ...] = ((5, 0.2), (3, 0.1), (3, 0.05), (3, 0.025))
 """(values per parameter, step) for each successive search step."""
+TRACK_LIMIT = 0.995
+"""Tuned midpoints stay inside +-this, so rounded targets never push the trajectory into its clamp."""
+ROBUST_STEP = 0.01
+"""In the last step the class must survive this change (activation) of any one parameter."""
 DEFAULT_REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "epg_mocha_msak0.tsv"
 
 Evaluator = Callable[[np.ndarray], np.ndarray]
@@ -105,42 +109,49 @@ def _side(grid: np.ndarray, columns) -> np.ndarray:
 
 def front_closure_with_lateral_seal(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
     """/t d n/: some row among 1-3 closed across all its electrodes, and both sides (columns 1-2 and
-    7-8) touched in every row from that row back to row 4."""
-    full = (grid | ~present[None]).all(axis=2)                          # (n, 8) row fully in contact
-    both = _side(grid, LEFT) & _side(grid, RIGHT)
-    ok = np.zeros(grid.shape[0], dtype=bool)
-    for row in range(3):                                                # rows 1..3
-        sealed = both[:, row + 1:4].all(axis=1) if row + 1 < 4 else np.ones(grid.shape[0], bool)
-        ok |= full[:, row] & sealed
-    return ok
+    7-8) touched in every row from that row back to row 4.
+
+    Violation count: for the best row, its open electrodes plus the untouched sides behind it."""
+    open_in_row = (~grid & present[None]).sum(axis=2)                    # (n, 8)
+    side_missing = (~_side(grid, LEFT)).astype(int) + (~_side(grid, RIGHT)).astype(int)
+    counts = [open_in_row[:, row] + side_missing[:, row + 1:4].sum(axis=1) for row in range(3)]
+    return np.min(np.stack(counts), axis=0)
 
 
 def velar_closure(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
-    """/k/: every column closed in row 7 or row 8 (a seal across the back of the palate)."""
-    return (grid[:, 6, :] | grid[:, 7, :]).all(axis=1)
+    """/k/: every column closed in row 7 or row 8 (a seal across the back of the palate).
+
+    Violation count: the columns open in both rows."""
+    return (~(grid[:, 6, :] | grid[:, 7, :])).sum(axis=1)
 
 
 def lateral_seal_central_groove(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
-    """/s/: both sides touched in rows 2-4, and in each of rows 1-3 a central electrode (column 4 or 5) open."""
-    both = _side(grid, LEFT) & _side(grid, RIGHT)
-    groove = ~(grid[:, 0:3, 3] & grid[:, 0:3, 4])                      # (n, 3)
-    return both[:, 1:4].all(axis=1) & groove.all(axis=1)
+    """/s/: both sides touched in rows 2-4, and in each of rows 1-3 a central electrode (column 4 or 5) open.
+
+    Violation count: untouched sides in rows 2-4 plus rows 1-3 closed in the centre."""
+    side_missing = (~_side(grid, LEFT)).astype(int) + (~_side(grid, RIGHT)).astype(int)
+    closed_centre = (grid[:, 0:3, 3] & grid[:, 0:3, 4]).sum(axis=1)
+    return side_missing[:, 1:4].sum(axis=1) + closed_centre
 
 
 def front_contact_open_side(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
     """/l/: contact in row 1 or the middle of row 2 (columns 3-6), and one side (columns 1-2 or 7-8)
-    open in some row from 2 to 6 (a lateral channel)."""
+    open in some row from 2 to 6 (a lateral channel).
+
+    Violation count: 1 without front contact, plus 1 when both sides are sealed in rows 2-6."""
     front = grid[:, 0, :].any(axis=1) | grid[:, 1, 2:6].any(axis=1)
     left_gap = (~_side(grid, LEFT)[:, 1:6]).any(axis=1)
     right_gap = (~_side(grid, RIGHT)[:, 1:6]).any(axis=1)
-    return front & (left_gap | right_gap)
+    return (~front).astype(int) + (~(left_gap | right_gap)).astype(int)
 
 
 def lateral_contact_no_central_closure(grid: np.ndarray, present: np.ndarray) -> np.ndarray:
-    """/iː/: both sides touched in at least two rows, and no row closed in the centre (columns 4-5)."""
+    """/iː/: both sides touched in at least two rows, and no row closed in the centre (columns 4-5).
+
+    Violation count: rows short of two with both sides touched, plus rows closed in the centre."""
     both = _side(grid, LEFT) & _side(grid, RIGHT)
     central = grid[:, :, 3] & grid[:, :, 4]
-    return (both.sum(axis=1) >= 2) & ~central.any(axis=1)
+    return np.maximum(0, 2 - both.sum(axis=1)) + central.sum(axis=1)
 
 
 PHONE_CLASSES: dict[str, tuple[str, Callable[[np.ndarray, np.ndarray], np.ndarray]]] = {
@@ -152,14 +163,20 @@ PHONE_CLASSES: dict[str, tuple[str, Callable[[np.ndarray, np.ndarray], np.ndarra
     "l": ("front contact + open side", front_contact_open_side),
     "iː": ("lateral contact, no central closure", lateral_contact_no_central_closure),
 }
-"""Phone -> (description, test on [shape=(n, 8, 8)] grids returning [shape=(n,)] bool)."""
+"""Phone -> (description, function of [shape=(n, 8, 8)] grids giving [shape=(n,)] violation counts;
+0 means the pattern shows the class). The counts guide the search towards the class."""
+
+
+def class_violations(phone: str, contacts: np.ndarray, layout: ElectrodeLayout) -> np.ndarray:
+    """How far each frame's contacts [shape=(n, 62)] are from ``phone``'s contact class ([shape=(n,)] int)."""
+    if phone not in PHONE_CLASSES:
+        return np.zeros(np.atleast_2d(contacts).shape[0], dtype=int)
+    return np.asarray(PHONE_CLASSES[phone][1](layout.grid(contacts), layout.present), dtype=int)
 
 
 def contact_class_ok(phone: str, contacts: np.ndarray, layout: ElectrodeLayout) -> np.ndarray:
     """Whether each frame's contacts [shape=(n, 62)] show ``phone``'s contact class ([shape=(n,)] bool)."""
-    if phone not in PHONE_CLASSES:
-        return np.ones(np.atleast_2d(contacts).shape[0], dtype=bool)
-    return PHONE_CLASSES[phone][1](layout.grid(contacts), layout.present)
+    return class_violations(phone, contacts, layout) == 0
 
 
 def pattern_text(contacts: np.ndarray, layout: ElectrodeLayout) -> list[str]:
@@ -285,12 +302,16 @@ def _grid_candidates(centre: np.ndarray, points: int, step: float, low: np.ndarr
 
 def tune_articulation(phone: str, start: np.ndarray, reference: np.ndarray, evaluate: Evaluator,
                       layout: ElectrodeLayout, *, ranges: tuple[np.ndarray, np.ndarray] | None = None,
-                      span: float = SEARCH_SPAN, levels=SEARCH_LEVELS, keep_class: bool = True) -> TuningResult:
+                      span: float = SEARCH_SPAN, levels=SEARCH_LEVELS, keep_class: bool = True,
+                      robust_mm: float = ROBUST_STEP) -> TuningResult:
     """Search activations within ``start`` +- ``span`` minimising missing + false contacts.
 
     start [shape=(6,)]; reference [shape=(62,)] bool (natural contact); ``evaluate`` maps a batch of
     activations to contacts; ``ranges`` (min, max) per parameter bound the search as well.
-    Ranking per candidate: class kept (when ``keep_class``), then error, then distance to start.
+    Ranking per candidate: class violations (when ``keep_class``), then error, then distance to start.
+    In the last step a candidate whose class breaks when any parameter moves by ``robust_mm``
+    (activation units, despite the name kept short) ranks after those whose class survives it, so a
+    written-back (rounded) target keeps its class.
     """
     start = np.asarray(start, dtype=np.float64)
     reference = np.asarray(reference, dtype=bool)
@@ -301,18 +322,22 @@ def tune_articulation(phone: str, start: np.ndarray, reference: np.ndarray, eval
     best = start_in
     best_key = None
     evaluations = 0
-    for points, step in levels:
+    for level, (points, step) in enumerate(levels):
         candidates = _grid_candidates(best, points, step, low, high)
         candidates = np.unique(np.round(np.vstack([candidates, best[None]]), 9), axis=0)
         contacts = np.asarray(evaluate(candidates), dtype=bool)
         evaluations += len(candidates)
         error = np.count_nonzero(contacts != reference[None], axis=1)
-        penalty = (~contact_class_ok(phone, contacts, layout)).astype(int) if keep_class else 0
+        penalty = class_violations(phone, contacts, layout) if keep_class else np.zeros_like(error)
         distance = np.linalg.norm(candidates - start[None], axis=1)
-        order = np.lexsort((distance, error, penalty * np.ones_like(error)))
+        order = np.lexsort((distance, error, penalty))
+        if keep_class and robust_mm > 0 and level == len(levels) - 1:
+            order, checked = _robust_first(phone, candidates, order, penalty, evaluate, layout, robust_mm,
+                                           low, high)
+            evaluations += checked
         choice = order[0]
-        key = (int(np.atleast_1d(penalty)[choice] if keep_class else 0), int(error[choice]), float(distance[choice]))
-        if best_key is None or key < best_key:
+        key = (int(penalty[choice]), int(error[choice]), float(distance[choice]))
+        if best_key is None or key < best_key or level == len(levels) - 1:
             best, best_key = candidates[choice], key
     start_contacts = np.asarray(evaluate(start[None]), dtype=bool)[0]
     tuned_contacts = np.asarray(evaluate(best[None]), dtype=bool)[0]
@@ -320,6 +345,45 @@ def tune_articulation(phone: str, start: np.ndarray, reference: np.ndarray, eval
                         before=score_contacts(phone, start_contacts, reference, layout),
                         after=score_contacts(phone, tuned_contacts, reference, layout),
                         evaluations=evaluations + 2, reference_pattern=pattern_text(reference, layout))
+
+
+def _robust_first(phone, candidates, order, penalty, evaluate, layout, delta, low, high, batch=32):
+    """Reorder ``order`` so the best candidate whose class survives +-delta on every parameter comes first."""
+    eye = np.eye(candidates.shape[1])
+    offsets = np.vstack([eye * delta, -eye * delta])                     # (12, 6)
+    checked = 0
+    keeping = [i for i in order if penalty[i] == 0]
+    for first in range(0, min(len(keeping), 8 * batch), batch):
+        chunk = keeping[first:first + batch]
+        probes = np.clip(candidates[chunk][:, None, :] + offsets[None], low, high).reshape(-1, candidates.shape[1])
+        ok = contact_class_ok(phone, np.asarray(evaluate(probes), dtype=bool), layout).reshape(len(chunk), -1)
+        checked += len(probes)
+        robust = np.flatnonzero(ok.all(axis=1))
+        if robust.size:
+            pick = chunk[robust[0]]
+            return np.concatenate([[pick], [i for i in order if i != pick]]), checked
+    return order, checked
+
+
+def tune_in_rounds(phone: str, start: np.ndarray, reference: np.ndarray, evaluate: Evaluator,
+                   layout: ElectrodeLayout, *, rounds: int = 1, **options) -> TuningResult:
+    """:func:`tune_articulation` repeated: each round searches +-0.4 around the previous round's
+    result, until ``rounds`` are done or a round changes nothing. ``rounds=1`` is the paper's search;
+    more rounds let a start far from any fitting articulation travel further (each step still bounded).
+    The result's ``start``/``before`` are those of the first round, ``tuned``/``after`` of the last."""
+    if rounds < 1:
+        raise IntraoralError(f"--rounds {rounds}: expected at least 1")
+    first = result = tune_articulation(phone, start, reference, evaluate, layout, **options)
+    evaluations = first.evaluations
+    for _ in range(rounds - 1):
+        following = tune_articulation(phone, result.tuned, reference, evaluate, layout, **options)
+        evaluations += following.evaluations
+        moved = not np.allclose(following.tuned, result.tuned)
+        result = following
+        if not moved:
+            break
+    return TuningResult(phone=phone, start=first.start, tuned=result.tuned, before=first.before,
+                        after=result.after, evaluations=evaluations, reference_pattern=first.reference_pattern)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -474,7 +538,11 @@ def targets_for_midpoints(desired: dict[str, np.ndarray], vowel: str = "a", *, i
                 out[p][q] = (clip(onset), None if offset is None else clip(offset))
         return out
 
-    with _RulesFolder(active) as folder:
+    import warnings
+
+    with _RulesFolder(active) as folder, warnings.catch_warnings():
+        warnings.simplefilter("ignore")       # trial steps may overshoot; the final midpoints do not
+
         def midpoints(shifts):
             rewrite_targets(folder.path, changes_for(shifts))
             return vcv_midpoints(phones, vowel)
@@ -499,6 +567,38 @@ def targets_for_midpoints(desired: dict[str, np.ndarray], vowel: str = "a", *, i
             current = midpoints(shift)
         final = changes_for(shift)
     return final, {p: current[i] for i, p in enumerate(phones)}
+
+
+def reachable_midpoints(phones: list[str], vowel: str = "a") -> tuple[np.ndarray, np.ndarray]:
+    """The lowest and highest /VCV/ midpoint activations [shape=(n, 6)] each phone's rule can give.
+
+    Each parameter's target (onset and offset together) is pushed to the rules' virtual-target limit
+    (+-1.5: virtual targets, e.g. a jaw aiming beyond occlusion) on a temporary copy of the rules; with low coarticulation resistance the vowel track
+    keeps the midpoint well inside [-1, 1]. The tuning searches only inside these bounds, so every
+    tuned articulation can be written back as targets.
+    """
+    import warnings
+
+    from rules.loader import TARGET_LIMIT, rewrite_targets, rule_path, target_table
+
+    active = rule_path("targets.rules")
+    table = target_table(active)
+    bounds = []
+    with _RulesFolder(active) as folder, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for direction in (-1.0, 1.0):
+            changes = {}
+            for p in phones:
+                changes[p] = {}
+                for q in PARAMETERS:
+                    onset, offset = table.get(p, {}).get(q, (0.0, None))
+                    values = [onset] + ([offset] if offset is not None else [])
+                    move = (TARGET_LIMIT - max(values)) if direction > 0 else (-TARGET_LIMIT - min(values))
+                    changes[p][q] = (round(onset + move, 3), None if offset is None else round(offset + move, 3))
+            rewrite_targets(folder.path, changes)
+            bounds.append(vcv_midpoints(phones, vowel))
+    low, high = np.minimum(bounds[0], bounds[1]), np.maximum(bounds[0], bounds[1])
+    return np.maximum(low, -TRACK_LIMIT), np.minimum(high, TRACK_LIMIT)
 
 
 def run_tuning_command(args) -> int:
@@ -528,28 +628,32 @@ def run_tuning_command(args) -> int:
     evaluate = model_evaluator(model)
     ranges = parameter_ranges(model)
     starts = vcv_midpoints(phones, args.vowel)
+    reach_low, reach_high = reachable_midpoints(phones, args.vowel)
     levels = ((3, 0.4), (3, 0.2), (3, 0.1), (3, 0.05)) if getattr(args, "quick", False) else SEARCH_LEVELS
     results = []
-    for phone, start in zip(phones, starts):
+    for i, (phone, start) in enumerate(zip(phones, starts)):
         if not quiet:
             print(f"tuning /{phone}/ in /{args.vowel}{phone}{args.vowel}/ ...", file=sys.stderr)
-        results.append(tune_articulation(phone, start, natural[phone] >= CONTACT_THRESHOLD, evaluate, layout,
-                                         ranges=ranges, levels=levels, keep_class=not args.no_classes))
-    text = report_table(results)
+        bounds = (np.maximum(ranges[0], reach_low[i]), np.minimum(ranges[1], reach_high[i]))
+        results.append(tune_in_rounds(phone, start, natural[phone] >= CONTACT_THRESHOLD, evaluate, layout,
+                                      rounds=args.rounds, ranges=bounds, levels=levels,
+                                      keep_class=not args.no_classes))
+    note = ""
     if args.write:
         from rules.loader import rewrite_targets, rule_path
 
         changes, achieved = targets_for_midpoints({r.phone: r.tuned for r in results}, args.vowel)
         rewrite_targets(None, changes)
         written = rule_path("targets.rules")
-        reached = [score_contacts(r.phone, evaluate(achieved[r.phone][None])[0],
-                                  natural[r.phone] >= CONTACT_THRESHOLD, layout) for r in results]
-        text += f"\nwrote tuned targets of {', '.join(phones)} to {written}; /{args.vowel}C{args.vowel}/ " \
-                "midpoints from the rewritten rules:\n"
-        for r, s in zip(results, reached):
+        for r in results:         # report what the rewritten rules give, not the search's own optimum
             gap = float(np.max(np.abs(achieved[r.phone] - r.tuned)))
-            text += (f"  {r.phone:<4} missing {s.missing:>2} false {s.false:>2} error {s.error_percent:5.1f}% "
-                     f"class {'ok' if s.class_ok else 'NO'}  (max |midpoint - tuned| {gap:.3f})\n")
+            r.tuned = achieved[r.phone]
+            r.after = score_contacts(r.phone, evaluate(r.tuned[None])[0], natural[r.phone] >= CONTACT_THRESHOLD,
+                                     layout)
+            note += f"  {r.phone}: max |midpoint - searched optimum| = {gap:.4f}\n"
+        note = (f"\nwrote the tuned targets of {', '.join(phones)} to {written}; 'after' and 'tuned' are the "
+                f"/{args.vowel}C{args.vowel}/ midpoints of the rewritten rules\n" + note)
+    text = report_table(results) + note
     sys.stdout.write(text)
     if args.output:
         from synth.atomic import write_text_atomic
