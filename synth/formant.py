@@ -28,7 +28,7 @@ from rules import read_rule_text, rule_file
 from synth import phoneset
 from synth.errors import IntraoralError
 from synth.prosody import f0_contour, intensity_offset_db
-from synth.types import Timeline
+from synth.types import TimedPhone, Timeline
 
 CONTROL_PERIOD_S = 0.005
 """Control rate of the formant and bandwidth tracks (one frame per 5 ms, as in Klatt 1980)."""
@@ -281,7 +281,15 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     frame_t = (np.arange(n_frames) * hop + 0.5 * hop) / sample_rate
     sample_t = np.arange(n_samples) / sample_rate
 
-    symbols = [p.phone for p in timeline.phones]
+    # gaps between phones (and before the first) are silence, as if they were pauses
+    phones: list[TimedPhone] = []
+    previous_end = 0.0
+    for phone in timeline.phones:
+        if phone.start > previous_end + 1e-3:
+            phones.append(TimedPhone(phoneset.PAUSE, previous_end, phone.start))
+        phones.append(phone)
+        previous_end = max(previous_end, phone.end)
+    symbols = [p.phone for p in phones]
     table = [None if s == phoneset.PAUSE else acoustics(rules, s) for s in symbols]
     schwa = rules.phones["ə"]
 
@@ -294,7 +302,7 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     vowel_tr = g["vowel_transition_ms"] / 1000.0
     cons_tr = g["consonant_transition_ms"] / 1000.0
 
-    for i, (phone, ac) in enumerate(zip(timeline.phones, table)):
+    for i, (phone, ac) in enumerate(zip(phones, table)):
         s, e = phone.start, phone.end
         d = e - s
         if d <= 0:

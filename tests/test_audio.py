@@ -334,6 +334,17 @@ def test_unknown_phone_and_bad_rate_are_rejected():
         formant_voice(sustained("a"), sample_rate=100)
 
 
+def test_gaps_between_phones_are_silent():
+    tl = Timeline([TimedPhone("a", 0.1, 0.3), TimedPhone("a", 0.5, 0.7)])
+    x = formant_voice(tl).astype(float)
+
+    def rms(a, b):
+        return np.sqrt(np.mean(x[int(a * SR):int(b * SR)] ** 2))
+
+    assert rms(0.0, 0.09) == 0.0
+    assert rms(0.33, 0.47) < 0.001 * rms(0.15, 0.25)
+
+
 def test_empty_timeline_gives_no_samples():
     assert formant_voice(Timeline(phones=[])).shape == (0,)
 
