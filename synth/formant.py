@@ -40,6 +40,11 @@ TILT_POLE = 0.2
 """One-pole low-pass on the glottal source (spectral tilt)."""
 JITTER = 0.006
 """Relative size of the slow random F0 perturbation."""
+SHIMMER = 0.03
+"""Relative standard deviation of the amplitude of successive glottal pulses."""
+INTRINSIC_F0_HZ = {"close": 5.0, "near-close": 3.5, "close-mid": 2.0, "mid": 0.0, "open-mid": -1.5,
+                   "near-open": -3.0, "open": -4.0}
+"""Intrinsic F0 of stressed vowels by height: close vowels are spoken on a slightly higher pitch."""
 UNSTRESSED_DB = -4.0
 """Voicing level of phones in unstressed syllables, relative to the rule file's AV."""
 OUTPUT_PEAK = 0.8
@@ -297,6 +302,7 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     bandwidth_keys = [_Keys() for _ in range(4)]
     nasal_keys = _Keys()
     high_voice_keys = _Keys()
+    intrinsic = _Keys()
     parallel_keys = [_Keys() for _ in PARALLEL_KEYS]
     av, ah, af = _Keys(), _Keys(), _Keys()
     vowel_tr = g["vowel_transition_ms"] / 1000.0
@@ -343,6 +349,12 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         nasal_keys.add(s + edge, zero)
         nasal_keys.add(e - edge, zero)
         high_voice_keys.add(s + edge, ac.get("hf"))
+        stressed = (phone.syllable is not None and phone.syllable < len(timeline.syllables)
+                    and timeline.syllables[phone.syllable].stress > 0)
+        if is_vowel and stressed:  # intrinsic F0 shows mostly in stressed vowels
+            bump = INTRINSIC_F0_HZ.get(phoneset.features(phone.phone).height, 0.0)
+            intrinsic.add(s + edge, bump)
+            intrinsic.add(e - edge, bump)
         high_voice_keys.add(e - edge, ac.get("hf"))
 
         # source levels (sample rate), edges of a few ms
@@ -402,7 +414,7 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     nasal_zero = nasal_keys.track(frame_t, g["FNP"])
     high_voice = high_voice_keys.track(frame_t, 0.0)
     parallel = np.stack([parallel_keys[k].track(frame_t, _OFF_DB) for k in range(len(PARALLEL_KEYS))], axis=1)
-    f0 = f0_contour(timeline, frame_t)
+    f0 = f0_contour(timeline, frame_t) + _smooth(intrinsic.track(frame_t, 0.0), 4)
     level = np.interp(sample_t, frame_t, intensity_offset_db(timeline, frame_t, f0)) if n_samples else np.zeros(0)
     voicing_db = av.track(sample_t, 0.0)
     voicing_db = np.where(voicing_db > 0.5, np.maximum(voicing_db + level, 1.0), voicing_db)
@@ -544,6 +556,10 @@ def glottal_source(f0_hz: np.ndarray, sample_rate: int, rng: np.random.Generator
     t = frac / OPEN_QUOTIENT
     open_phase = t < 1.0
     derivative = np.where(open_phase, 2.0 * t - 3.0 * t * t, 0.0) * (27.0 / 4.0)
+    # shimmer: each glottal period gets its own small random amplitude
+    period = np.floor(phase).astype(np.int64)
+    shimmer = 1.0 + SHIMMER * rng.standard_normal(int(period[-1]) + 1 if n else 1)
+    derivative = derivative * shimmer[period]
     derivative = lfilter([1.0 - TILT_POLE], [1.0, -TILT_POLE], derivative)
     return derivative, open_phase
 

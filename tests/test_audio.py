@@ -284,6 +284,14 @@ def test_accents_of_real_words_through_front_end_and_timing(word, accent, n_peak
     assert len(_peaks(tl)) == n_peaks
 
 
+def test_close_vowel_has_higher_intrinsic_f0_than_open_vowel():
+    medians = {}
+    for vowel in ("iː", "ɑː"):
+        times, f0 = f0_track(formant_voice(sustained(vowel)), SR)
+        medians[vowel] = np.nanmedian(f0[(times > 0.3) & (times < 0.6)])
+    assert medians["iː"] - medians["ɑː"] > 5
+
+
 def test_phrase_declination_lowers_f0_over_the_phrase():
     word = ("mɑːlan", 1, [(1, [("m", 90), ("ɑː", 230)]), (0, [("l", 80), ("a", 110), ("n", 140)])])
     tl = hand_timeline([word] * 4)
