@@ -446,6 +446,16 @@ def test_write_then_read_round_trip(tmp_path, suffix):
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
 
 
+def test_stereo_file_is_read_as_mono(tmp_path):
+    import soundfile
+
+    left = np.linspace(-0.5, 0.5, 1000)
+    soundfile.write(str(tmp_path / "stereo.wav"), np.stack([left, np.zeros(1000)], axis=1), 16000)
+    samples, rate = read_audio(tmp_path / "stereo.wav")
+    assert rate == 16000 and samples.shape == (1000,) and samples.dtype == np.float32
+    assert np.allclose(samples, left / 2, atol=1e-4)
+
+
 def test_unreadable_audio_names_the_file(tmp_path):
     bad = tmp_path / "noise.wav"
     bad.write_bytes(b"this is not a wav file at all")

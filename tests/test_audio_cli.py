@@ -69,13 +69,17 @@ def test_audio_from_a_timing_file_is_deterministic(tmp_path):
 
 
 def test_espeak_voice_writes_its_own_audio(tmp_path):
-    out = tmp_path / "espeak.wav"
+    out, resampled = tmp_path / "espeak.wav", tmp_path / "espeak16k.flac"
     result = run_cli("audio", TEXT, "--voice", "espeak", "-o", str(out))
     if result.returncode == 2 and "espeak" in result.stderr and "install" in result.stderr:
         pytest.skip("libespeak-ng is not available here")
     assert result.returncode == 0, result.stderr
     samples, rate = read_audio(out)
     assert len(samples) / rate > 0.5 and np.max(np.abs(samples)) > 0.05
+    result = run_cli("audio", TEXT, "--voice", "espeak", "--sample-rate", "16000", "-o", str(resampled))
+    assert result.returncode == 0, result.stderr
+    samples_16k, rate_16k = read_audio(resampled)
+    assert rate_16k == 16000 and abs(len(samples_16k) / 16000 - len(samples) / rate) < 0.002
 
 
 @pytest.mark.parametrize("args, message", [
