@@ -45,6 +45,8 @@ SHIMMER = 0.03
 INTRINSIC_F0_HZ = {"close": 5.0, "near-close": 3.5, "close-mid": 2.0, "mid": 0.0, "open-mid": -1.5,
                    "near-open": -3.0, "open": -4.0}
 """Intrinsic F0 of stressed vowels by height: close vowels are spoken on a slightly higher pitch."""
+UNDERSHOOT_TIME_S = 0.035
+"""Time constant of vowel undershoot: a 70 ms vowel gets 86 % of the way to its target."""
 UNSTRESSED_DB = -4.0
 """Voicing level of phones in unstressed syllables, relative to the rule file's AV."""
 OUTPUT_PEAK = 0.8
@@ -259,6 +261,32 @@ def _nearest_vowel(phones: list[str], i: int) -> int | None:
     return None
 
 
+def _consonant_targets(ac: PhoneAcoustics, symbols: list[str], i: int, table: list, schwa: PhoneAcoustics) -> list[float]:
+    """A consonant's F1..F4: its loci pulled ``coart`` of the way towards its vowel's formants."""
+    j = _nearest_vowel(symbols, i)
+    vowel = table[j] if j is not None else schwa
+    c = ac.get("coart")
+    return [v if loc is None else loc + c * (v - loc) for loc, v in zip(ac.formants_hz, vowel.formants_hz)]
+
+
+def _vowel_targets(ac: PhoneAcoustics, duration_s: float, symbols: list[str], i: int, table: list,
+                   schwa: PhoneAcoustics) -> list[float]:
+    """A vowel's F1..F3 with undershoot: the shorter the vowel, the more it stays towards the
+    consonants around it (``1 - exp(-duration / UNDERSHOOT_TIME_S)`` of the way to its target)."""
+    context = []
+    for j in (i - 1, i + 1):
+        if 0 <= j < len(table) and table[j] is not None and not phoneset.is_vowel(symbols[j]):
+            context.append(_consonant_targets(table[j], symbols, j, table, schwa))
+    targets = list(ac.formants_hz)
+    if not context:
+        return targets
+    reach = 1.0 - math.exp(-duration_s / UNDERSHOOT_TIME_S)
+    for k in range(3):
+        around = sum(c[k] for c in context) / len(context)
+        targets[k] = around + reach * (targets[k] - around)
+    return targets
+
+
 def _smooth(track: np.ndarray, width: int) -> np.ndarray:
     """Moving average along axis 0 with edge padding (``width`` frames)."""
     if width <= 1 or track.shape[0] < 2:
@@ -321,15 +349,11 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
             continue
         is_vowel = phoneset.is_vowel(phone.phone)
         manner = phoneset.features(phone.phone).manner
-        # formant targets, consonants pulled towards their vowel
+        # formant targets: consonants pulled towards their vowel, short vowels towards their consonants
         if is_vowel:
-            targets = list(ac.formants_hz)
+            targets = _vowel_targets(ac, d, symbols, i, table, schwa)
         else:
-            j = _nearest_vowel(symbols, i)
-            vowel = table[j] if j is not None else schwa
-            c = ac.get("coart")
-            targets = [v if loc is None else loc + c * (v - loc)
-                       for loc, v in zip(ac.formants_hz, vowel.formants_hz)]
+            targets = _consonant_targets(ac, symbols, i, table, schwa)
         edge = min(vowel_tr if is_vowel else cons_tr, 0.35 * d)
         vot = min(ac.get("vot_ms") / 1000.0, 0.45 * d) if manner == "stop" else 0.0
         release = e - vot

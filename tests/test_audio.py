@@ -405,6 +405,19 @@ def test_offglide_moves_the_long_vowel_towards_its_end_value():
     assert late < middle - 25
 
 
+def test_short_vowel_undershoots_towards_its_consonants():
+    def f2_at_middle(ms):
+        tl = hand_timeline([("x", 1, [(1, [("t", 100), ("ʊ", ms), ("t", 100)])])])
+        tracks = control_tracks(tl, SR)
+        vowel = tl.phones[2]
+        middle = np.argmin(np.abs(tracks.frame_times_s - (vowel.start + vowel.end) / 2))
+        return tracks.formants_hz[middle, 1]
+
+    target = load_formant_rules().phones["ʊ"].formants_hz[1]
+    assert abs(f2_at_middle(300) - target) < 20
+    assert f2_at_middle(50) > target + 100  # pulled up towards the dental locus
+
+
 def test_shipped_rule_file_covers_every_phone():
     rules = load_formant_rules()
     assert set(rules.phones) == set(phoneset.phone_table())
