@@ -55,7 +55,7 @@ PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
 _OFF_DB = -60.0
 _SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap", "hf"}
 _GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "HV5", "HV6", "FNP", "BNP", "BNZ",
-                "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms"}
+                "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms", "unaspirated_vot_ms"}
 RULE_FILE = "formants.rules"
 
 
@@ -261,6 +261,18 @@ def _nearest_vowel(phones: list[str], i: int) -> int | None:
     return None
 
 
+def _unaspirated(symbols: list[str], i: int) -> bool:
+    """A voiceless stop is unaspirated after a voiceless fricative in its cluster ('sk', 'st', 'sp')
+    and before an obstruent ('kt', 'ps'), as in Swedish."""
+    def obstruent(j: int) -> bool:
+        if not 0 <= j < len(symbols) or symbols[j] == phoneset.PAUSE:
+            return False
+        f = phoneset.features(symbols[j])
+        return f.manner in ("stop", "fricative") and f.voicing == "voiceless" and symbols[j] != "h"
+
+    return obstruent(i + 1) or (obstruent(i - 1) and phoneset.features(symbols[i - 1]).manner == "fricative")
+
+
 def _consonant_targets(ac: PhoneAcoustics, symbols: list[str], i: int, table: list, schwa: PhoneAcoustics) -> list[float]:
     """A consonant's F1..F4: its loci pulled ``coart`` of the way towards its vowel's formants."""
     j = _nearest_vowel(symbols, i)
@@ -356,6 +368,10 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
             targets = _consonant_targets(ac, symbols, i, table, schwa)
         edge = min(vowel_tr if is_vowel else cons_tr, 0.35 * d)
         vot = min(ac.get("vot_ms") / 1000.0, 0.45 * d) if manner == "stop" else 0.0
+        aspiration = ac.get("AH")
+        if manner == "stop" and ac.get("AV") == 0.0 and _unaspirated(symbols, i):
+            vot = min(vot, g["unaspirated_vot_ms"] / 1000.0)
+            aspiration = 0.0
         release = e - vot
         hold_end = max(s + edge, release) if manner == "stop" else e - edge
         glide = [ac.settings.get(f"end_F{k + 1}") for k in range(3)] + [None]
@@ -409,7 +425,7 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
                 af.add(release + burst_s, 0.0)
                 noisy = True
             af.add(e - 0.0005, 0.0)
-            asp = ac.get("AH")
+            asp = aspiration
             ah.add(s + src, 0.0)
             if asp > 0 and vot > 0.005:
                 ah.add(release, 0.0)

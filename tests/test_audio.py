@@ -210,6 +210,18 @@ def test_voiceless_stop_release_has_burst_and_aspiration_before_voicing():
     assert _periodicity(release) < 0.5 < 0.75 < _periodicity(voiced)
 
 
+def test_stop_after_s_is_unaspirated_as_in_swedish_sk():
+    def release_level(phones):
+        tl = hand_timeline([("x", 1, [(1, phones)])])
+        x = formant_voice(tl).astype(float)
+        stop = next(p for p in tl.phones if p.phone == "k")
+        return np.sqrt(np.mean(x[int((stop.end - 0.035) * SR):int((stop.end - 0.003) * SR)] ** 2))
+
+    aspirated = release_level([("a", 200), ("k", 130), ("a", 200)])
+    after_s = release_level([("a", 200), ("s", 120), ("k", 130), ("a", 200)])
+    assert after_s < 0.3 * aspirated
+
+
 @pytest.mark.parametrize("nasal", ["m", "n", "ŋ"])
 def test_nasal_murmur_is_low_frequency_and_weaker_than_the_vowel(nasal):
     tl = hand_timeline([("x", 1, [(1, [("a", 200), (nasal, 150), ("a", 200)])])])
