@@ -215,7 +215,8 @@ def test_stop_after_s_is_unaspirated_as_in_swedish_sk():
         tl = hand_timeline([("x", 1, [(1, phones)])])
         x = formant_voice(tl).astype(float)
         stop = next(p for p in tl.phones if p.phone == "k")
-        return np.sqrt(np.mean(x[int((stop.end - 0.035) * SR):int((stop.end - 0.003) * SR)] ** 2))
+        # before an unaspirated release the closure is still silent; an aspirated one is noisy here
+        return np.sqrt(np.mean(x[int((stop.end - 0.045) * SR):int((stop.end - 0.02) * SR)] ** 2))
 
     aspirated = release_level([("a", 200), ("k", 130), ("a", 200)])
     after_s = release_level([("a", 200), ("s", 120), ("k", 130), ("a", 200)])
