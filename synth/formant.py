@@ -28,7 +28,7 @@ from rules import read_rule_text, rule_file
 from synth import phoneset
 from synth.errors import IntraoralError
 from synth.prosody import f0_contour, intensity_offset_db
-from synth.types import Timeline
+from synth.types import TimedPhone, Timeline
 
 CONTROL_PERIOD_S = 0.005
 """Control rate of the formant and bandwidth tracks (one frame per 5 ms, as in Klatt 1980)."""
@@ -40,6 +40,13 @@ TILT_POLE = 0.2
 """One-pole low-pass on the glottal source (spectral tilt)."""
 JITTER = 0.006
 """Relative size of the slow random F0 perturbation."""
+SHIMMER = 0.03
+"""Relative standard deviation of the amplitude of successive glottal pulses."""
+INTRINSIC_F0_HZ = {"close": 5.0, "near-close": 3.5, "close-mid": 2.0, "mid": 0.0, "open-mid": -1.5,
+                   "near-open": -3.0, "open": -4.0}
+"""Intrinsic F0 of stressed vowels by height: close vowels are spoken on a slightly higher pitch."""
+UNDERSHOOT_TIME_S = 0.035
+"""Time constant of vowel undershoot: a 70 ms vowel gets 86 % of the way to its target."""
 UNSTRESSED_DB = -4.0
 """Voicing level of phones in unstressed syllables, relative to the rule file's AV."""
 OUTPUT_PEAK = 0.8
@@ -48,7 +55,7 @@ PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
 _OFF_DB = -60.0
 _SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap", "hf"}
 _GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "HV5", "HV6", "FNP", "BNP", "BNZ",
-                "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms"}
+                "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms", "unaspirated_vot_ms"}
 RULE_FILE = "formants.rules"
 
 
@@ -254,6 +261,44 @@ def _nearest_vowel(phones: list[str], i: int) -> int | None:
     return None
 
 
+def _unaspirated(symbols: list[str], i: int) -> bool:
+    """A voiceless stop is unaspirated after a voiceless fricative in its cluster ('sk', 'st', 'sp')
+    and before an obstruent ('kt', 'ps'), as in Swedish."""
+    def obstruent(j: int) -> bool:
+        if not 0 <= j < len(symbols) or symbols[j] == phoneset.PAUSE:
+            return False
+        f = phoneset.features(symbols[j])
+        return f.manner in ("stop", "fricative") and f.voicing == "voiceless" and symbols[j] != "h"
+
+    return obstruent(i + 1) or (obstruent(i - 1) and phoneset.features(symbols[i - 1]).manner == "fricative")
+
+
+def _consonant_targets(ac: PhoneAcoustics, symbols: list[str], i: int, table: list, schwa: PhoneAcoustics) -> list[float]:
+    """A consonant's F1..F4: its loci pulled ``coart`` of the way towards its vowel's formants."""
+    j = _nearest_vowel(symbols, i)
+    vowel = table[j] if j is not None else schwa
+    c = ac.get("coart")
+    return [v if loc is None else loc + c * (v - loc) for loc, v in zip(ac.formants_hz, vowel.formants_hz)]
+
+
+def _vowel_targets(ac: PhoneAcoustics, duration_s: float, symbols: list[str], i: int, table: list,
+                   schwa: PhoneAcoustics) -> list[float]:
+    """A vowel's F1..F3 with undershoot: the shorter the vowel, the more it stays towards the
+    consonants around it (``1 - exp(-duration / UNDERSHOOT_TIME_S)`` of the way to its target)."""
+    context = []
+    for j in (i - 1, i + 1):
+        if 0 <= j < len(table) and table[j] is not None and not phoneset.is_vowel(symbols[j]):
+            context.append(_consonant_targets(table[j], symbols, j, table, schwa))
+    targets = list(ac.formants_hz)
+    if not context:
+        return targets
+    reach = 1.0 - math.exp(-duration_s / UNDERSHOOT_TIME_S)
+    for k in range(3):
+        around = sum(c[k] for c in context) / len(context)
+        targets[k] = around + reach * (targets[k] - around)
+    return targets
+
+
 def _smooth(track: np.ndarray, width: int) -> np.ndarray:
     """Moving average along axis 0 with edge padding (``width`` frames)."""
     if width <= 1 or track.shape[0] < 2:
@@ -281,7 +326,15 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     frame_t = (np.arange(n_frames) * hop + 0.5 * hop) / sample_rate
     sample_t = np.arange(n_samples) / sample_rate
 
-    symbols = [p.phone for p in timeline.phones]
+    # gaps between phones (and before the first) are silence, as if they were pauses
+    phones: list[TimedPhone] = []
+    previous_end = 0.0
+    for phone in timeline.phones:
+        if phone.start > previous_end + 1e-3:
+            phones.append(TimedPhone(phoneset.PAUSE, previous_end, phone.start))
+        phones.append(phone)
+        previous_end = max(previous_end, phone.end)
+    symbols = [p.phone for p in phones]
     table = [None if s == phoneset.PAUSE else acoustics(rules, s) for s in symbols]
     schwa = rules.phones["ə"]
 
@@ -289,12 +342,13 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     bandwidth_keys = [_Keys() for _ in range(4)]
     nasal_keys = _Keys()
     high_voice_keys = _Keys()
+    intrinsic = _Keys()
     parallel_keys = [_Keys() for _ in PARALLEL_KEYS]
     av, ah, af = _Keys(), _Keys(), _Keys()
     vowel_tr = g["vowel_transition_ms"] / 1000.0
     cons_tr = g["consonant_transition_ms"] / 1000.0
 
-    for i, (phone, ac) in enumerate(zip(timeline.phones, table)):
+    for i, (phone, ac) in enumerate(zip(phones, table)):
         s, e = phone.start, phone.end
         d = e - s
         if d <= 0:
@@ -307,17 +361,17 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
             continue
         is_vowel = phoneset.is_vowel(phone.phone)
         manner = phoneset.features(phone.phone).manner
-        # formant targets, consonants pulled towards their vowel
+        # formant targets: consonants pulled towards their vowel, short vowels towards their consonants
         if is_vowel:
-            targets = list(ac.formants_hz)
+            targets = _vowel_targets(ac, d, symbols, i, table, schwa)
         else:
-            j = _nearest_vowel(symbols, i)
-            vowel = table[j] if j is not None else schwa
-            c = ac.get("coart")
-            targets = [v if loc is None else loc + c * (v - loc)
-                       for loc, v in zip(ac.formants_hz, vowel.formants_hz)]
+            targets = _consonant_targets(ac, symbols, i, table, schwa)
         edge = min(vowel_tr if is_vowel else cons_tr, 0.35 * d)
         vot = min(ac.get("vot_ms") / 1000.0, 0.45 * d) if manner == "stop" else 0.0
+        aspiration = ac.get("AH")
+        if manner == "stop" and ac.get("AV") == 0.0 and _unaspirated(symbols, i):
+            vot = min(vot, g["unaspirated_vot_ms"] / 1000.0)
+            aspiration = 0.0
         release = e - vot
         hold_end = max(s + edge, release) if manner == "stop" else e - edge
         glide = [ac.settings.get(f"end_F{k + 1}") for k in range(3)] + [None]
@@ -335,6 +389,12 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         nasal_keys.add(s + edge, zero)
         nasal_keys.add(e - edge, zero)
         high_voice_keys.add(s + edge, ac.get("hf"))
+        stressed = (phone.syllable is not None and phone.syllable < len(timeline.syllables)
+                    and timeline.syllables[phone.syllable].stress > 0)
+        if is_vowel and stressed:  # intrinsic F0 shows mostly in stressed vowels
+            bump = INTRINSIC_F0_HZ.get(phoneset.features(phone.phone).height, 0.0)
+            intrinsic.add(s + edge, bump)
+            intrinsic.add(e - edge, bump)
         high_voice_keys.add(e - edge, ac.get("hf"))
 
         # source levels (sample rate), edges of a few ms
@@ -365,7 +425,7 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
                 af.add(release + burst_s, 0.0)
                 noisy = True
             af.add(e - 0.0005, 0.0)
-            asp = ac.get("AH")
+            asp = aspiration
             ah.add(s + src, 0.0)
             if asp > 0 and vot > 0.005:
                 ah.add(release, 0.0)
@@ -394,7 +454,7 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     nasal_zero = nasal_keys.track(frame_t, g["FNP"])
     high_voice = high_voice_keys.track(frame_t, 0.0)
     parallel = np.stack([parallel_keys[k].track(frame_t, _OFF_DB) for k in range(len(PARALLEL_KEYS))], axis=1)
-    f0 = f0_contour(timeline, frame_t)
+    f0 = f0_contour(timeline, frame_t) + _smooth(intrinsic.track(frame_t, 0.0), 4)
     level = np.interp(sample_t, frame_t, intensity_offset_db(timeline, frame_t, f0)) if n_samples else np.zeros(0)
     voicing_db = av.track(sample_t, 0.0)
     voicing_db = np.where(voicing_db > 0.5, np.maximum(voicing_db + level, 1.0), voicing_db)
@@ -536,6 +596,10 @@ def glottal_source(f0_hz: np.ndarray, sample_rate: int, rng: np.random.Generator
     t = frac / OPEN_QUOTIENT
     open_phase = t < 1.0
     derivative = np.where(open_phase, 2.0 * t - 3.0 * t * t, 0.0) * (27.0 / 4.0)
+    # shimmer: each glottal period gets its own small random amplitude
+    period = np.floor(phase).astype(np.int64)
+    shimmer = 1.0 + SHIMMER * rng.standard_normal(int(period[-1]) + 1 if n else 1)
+    derivative = derivative * shimmer[period]
     derivative = lfilter([1.0 - TILT_POLE], [1.0, -TILT_POLE], derivative)
     return derivative, open_phase
 
