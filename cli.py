@@ -463,12 +463,10 @@ def register_render(sub, parent) -> None:
 
 
 def run_render(args) -> int:
-    from render.video import check_video_options
     from synth import pipeline
     from synth.formats import read_trajectories
 
-    check_video_options(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
-                        frames_dir=args.frames)
+    check_video_arguments(args)  # options, output path and EGL, before any work
     trajectories = read_trajectories(args.trajectories)
     audio = sample_rate = None
     if args.audio is not None:
@@ -500,6 +498,7 @@ def run_still(args) -> int:
     import numpy as np
 
     from render.frames import resample
+    from render.gl import create_context
     from render.scene import Renderer, check_view, parse_background, parse_size
     from render.video import write_png
     from synth import pipeline
@@ -507,6 +506,7 @@ def run_still(args) -> int:
 
     check_writable(args.output)
     view, size, background = check_view(args.view), parse_size(args.size), parse_background(args.background)
+    create_context().release()  # a missing EGL is reported before any synthesis work
     text = read_text_argument(args)
     if args.trajectories is not None:
         if text is not None:

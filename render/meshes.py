@@ -169,3 +169,32 @@ class MidsagittalSection:
         p = self.combination @ np.asarray(vertices, dtype=np.float32)
         p[:, 1] = y_mm
         return p
+
+
+def profile_band(grid_x, grid_y, grid_z, *, upward: bool, thickness_mm: float, y_mm: float = 0.1,
+                 x_range: tuple[float, float] | None = None):
+    """A flat band in the midsagittal plane along a height field's midline profile (the cut face
+    of the palate bone or the front of the mandible in the sagittal view).
+
+    ``grid_z`` [shape=(len(grid_x), len(grid_y))] mm heights; the column nearest ``y = 0`` gives
+    the profile ``z(x)``; the band spans ``z`` to ``z + thickness`` (``upward``) or ``z - thickness``.
+    Returns (vertices [shape=(2n, 3)], faces, depth [shape=(2n,)] 0 on the profile, 1 at the far
+    edge) or ``None`` when the profile is empty in ``x_range``.
+    """
+    gx, gy, gz = (np.asarray(a, dtype=np.float64) for a in (grid_x, grid_y, grid_z))
+    if gz.shape != (len(gx), len(gy)):
+        return None
+    z = gz[:, int(np.argmin(np.abs(gy)))]
+    keep = np.isfinite(z)
+    if x_range is not None:
+        keep &= (gx >= x_range[0]) & (gx <= x_range[1])
+    x, z = gx[keep], z[keep]
+    if len(x) < 2:
+        return None
+    sign = 1.0 if upward else -1.0
+    near = np.stack([x, np.full_like(x, y_mm), z], axis=1)
+    far = np.stack([x, np.full_like(x, y_mm), z + sign * thickness_mm], axis=1)
+    n = len(x)
+    faces = [(k, k + 1, n + k + 1) for k in range(n - 1)] + [(k, n + k + 1, n + k) for k in range(n - 1)]
+    depth = np.concatenate([np.zeros(n), np.ones(n)])
+    return np.vstack([near, far]), np.array(faces, dtype=np.int32), depth

@@ -27,7 +27,7 @@ import numpy as np
 from synth.errors import IntraoralError
 
 from .gl import create_context
-from .meshes import MidsagittalSection, SurfaceBuffers, disc
+from .meshes import MidsagittalSection, SurfaceBuffers, disc, profile_band
 
 VIEWS: tuple[str, ...] = ("sagittal", "three-quarter", "palate")
 MAX_SIZE = 4096
@@ -44,6 +44,7 @@ TONGUE_SECTION = (0.66, 0.22, 0.26)
 PALATE_RGBA = (0.93, 0.64, 0.64, 0.26)
 TEETH_RGBA = (0.90, 0.87, 0.78, 0.62)
 JAW_RGBA = (0.82, 0.76, 0.68, 0.12)
+PALATE_SECTION = (0.90, 0.72, 0.68)
 ELECTRODE_OFF = (0.42, 0.44, 0.48)
 ELECTRODE_ON = (1.00, 0.72, 0.10)
 
@@ -339,6 +340,7 @@ class Renderer:
             self._section_mesh = SurfaceBuffers(ctx, self._surface, self._section.points(model.rest_vertices),
                                                 self._section.faces, colours, dynamic=True,
                                                 fixed_normal=(0.0, -1.0, 0.0))
+        self._bands = self._section_bands() if self.spec.section else []
         self._setup_uniforms()
         self._electrodes = self._electrode_buffers() if self.spec.show_electrodes else None
 
@@ -355,6 +357,31 @@ class Renderer:
         plane = self.spec.clip_plane or (0.0, 0.0, 0.0, 1.0)
         prog["u_clip_plane"].value = tuple(float(c) for c in plane)
         prog["u_section_colour"].value = TONGUE_SECTION
+
+    def _section_bands(self) -> list:
+        """The hard palate's cut face for the sagittal view: a band of bone and mucosa above the
+        midline of the model's palate height field, behind the incisors (when the model has
+        ``palate_grid_x/y/z``). Returns (mesh, follows_jaw) pairs."""
+        model = self.model
+        try:
+            gx, gy, gz = (np.asarray(getattr(model, f"palate_grid_{axis}"), dtype=np.float64) for axis in "xyz")
+        except AttributeError:
+            return []
+        if gz.shape != (len(gx), len(gy)):
+            return []
+        profile = gz[:, int(np.argmin(np.abs(gy)))]
+        above = np.nonzero(profile > 1.5)[0]  # where the palate has risen above the incisor edge
+        if len(above) == 0:
+            return []
+        band = profile_band(gx, gy, gz, upward=True, thickness_mm=4.0,
+                            x_range=(float(gx[max(above[0] - 1, 0)]), float(gx.max())))
+        if band is None:
+            return []
+        vertices, faces, depth = band
+        shade = 1.0 - 0.12 * depth[:, None]  # the mucosa side a little lighter than the bone side
+        rgba = np.concatenate([np.asarray(PALATE_SECTION)[None] * shade, np.ones((len(depth), 1))], axis=1)
+        return [(SurfaceBuffers(self.ctx, self._surface, vertices, faces, rgba, fixed_normal=(0.0, -1.0, 0.0)),
+                 False)]
 
     def _flipped_view_projection(self) -> np.ndarray:
         """The camera's view-projection with the picture upside down (rows read top first); the
@@ -474,6 +501,9 @@ class Renderer:
             if self._section is not None:
                 self._section_mesh.update(self._section.points(vertices))
                 self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
+                                   shininess=8.0, section=False)
+            for band, follows_jaw in self._bands:
+                self._draw_surface(band, jaw if follows_jaw else identity, alpha=1.0, rim=0.0, specular=0.0,
                                    shininess=8.0, section=False)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA

@@ -277,3 +277,78 @@ def test_video_frames_move_with_the_shapes(model):
     assert len(frames) == 10
     assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).sum() > 0
     assert lit_mask(frames[0]).sum() == 0 and lit_mask(frames[-1]).sum() > 0
+
+
+# --------------------------------------------------------------------------------------------------
+# The shipped model
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    model_module = pytest.importorskip("synth.model")
+    return model_module.load_model(), model_module.deform
+
+
+def shipped_pose(shipped, activations=(0, 0, 0, 0, 0, 0)):
+    model, deform = shipped
+    shapes = deform(model, np.array([activations], dtype=float))
+    return shapes.vertices[0], shapes.jaw_rotation[0], shapes.jaw_translation[0]
+
+
+def test_shipped_model_fills_the_frame_in_every_view(shipped):
+    model, _ = shipped
+    for view in VIEWS:
+        with Renderer(model, size=(120, 90), view=view, msaa=0) as renderer:
+            filled = ~background_mask(renderer.render(*shipped_pose(shipped)))
+        rows, cols = np.nonzero(filled)
+        share = max((cols.max() - cols.min() + 1) / 120, (rows.max() - rows.min() + 1) / 90)
+        assert share > 0.75, (view, share)
+        assert filled.mean() > 0.25, (view, filled.mean())
+
+
+def test_sagittal_section_fills_the_cut_tongue(shipped, monkeypatch):
+    import render.scene as scene
+
+    model, _ = shipped
+    pose = shipped_pose(shipped)
+    with Renderer(model, size=(120, 90), view="sagittal", msaa=0) as renderer:
+        assert renderer._section is not None
+        filled = tongue_mask(renderer.render(*pose)).sum()
+    monkeypatch.setattr(scene.MidsagittalSection, "from_model", classmethod(lambda cls, m: None))
+    with Renderer(model, size=(120, 90), view="sagittal", msaa=0) as renderer:
+        rim_only = tongue_mask(renderer.render(*pose)).sum()
+    assert filled > 1.3 * rim_only > 0
+
+
+def test_section_follows_the_tongue(shipped):
+    from render.meshes import MidsagittalSection
+
+    model, _ = shipped
+    section = MidsagittalSection.from_model(model)
+    rest = section.points(model.rest_vertices)
+    raised = section.points(model.rest_vertices + np.array([0.0, 0.0, 5.0]))
+    assert np.allclose(raised[:, 2] - rest[:, 2], 5.0, atol=1e-4)
+    assert np.allclose(rest[:, 1], 0.05)
+    n = len(rest) // 2
+    assert np.all(rest[:n, 2] >= rest[n:, 2] - 1e-6)  # the upper surface lies above the floor line
+    assert section.faces.max() < len(rest)
+
+
+def test_palate_view_lights_electrodes_of_the_shipped_model(shipped):
+    model, _ = shipped
+    pose = shipped_pose(shipped)
+    with Renderer(model, size=(160, 120), view="palate", msaa=0) as renderer:
+        dark = lit_mask(renderer.render(*pose, contacts=np.zeros(62, bool))).sum()
+        lit = lit_mask(renderer.render(*pose, contacts=np.ones(62, bool))).sum()
+    assert dark == 0 and lit > 62 * 2
+
+
+def test_profile_band_spans_the_thickness():
+    from render.meshes import profile_band
+
+    gx, gy = np.linspace(0, 40, 9), np.linspace(-10, 10, 5)
+    gz = np.tile(np.linspace(0, 20, 9)[:, None], (1, 5))
+    vertices, faces, depth = profile_band(gx, gy, gz, upward=True, thickness_mm=4.0, x_range=(10, 40))
+    n = len(vertices) // 2
+    assert np.allclose(vertices[n:, 2] - vertices[:n, 2], 4.0) and vertices[:, 0].min() == 10
+    assert set(depth) == {0.0, 1.0} and faces.max() < len(vertices)

@@ -293,6 +293,15 @@ def test_cli_render_missing_egl(tmp_path, trajectory_csv):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_cli_still_missing_egl(tmp_path, trajectory_csv):
+    out = tmp_path / "x.png"
+    env = dict(os.environ, PYTHONPATH=str(REPO), INTRAORAL_EGL_LIBRARY="/nonexistent/libEGL.so.1")
+    result = subprocess.run([sys.executable, "-m", "cli", "still", "--trajectories", str(trajectory_csv), "--at",
+                             "0.1", "-o", str(out)], capture_output=True, text=True, env=env, timeout=300)
+    one_line_error(result, "EGL", "libegl1")
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("view", ["sagittal", "three-quarter", "palate"])
 def test_cli_still_from_trajectories(tmp_path, trajectory_csv, view):
     _needs_pipeline()
