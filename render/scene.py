@@ -35,6 +35,7 @@ MAX_SIZE = 4096
 SHADER_DIR = Path(__file__).resolve().parent / "shaders"
 GL_CLIP_DISTANCE0 = 0x3000
 
+
 DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
 """A dark slate: translucent tissue and lit electrodes read well against it."""
 
@@ -75,20 +76,30 @@ class ViewSpec:
     show_electrodes: bool = False
     tongue_ghost: bool = False
     """Translucent tongue (the palate view shows the palate and electrodes through it)."""
+    frame_jaw: bool = True
+    """Keep the whole jaw (rest and open) in the picture; off, the camera frames tongue and palate."""
     frame_palate_only: bool = False
     """Fit the camera to the palate and upper teeth alone (the palate view), not the whole mouth."""
     section: bool = False
     """Fill the tongue's cut face in the midsagittal plane (the sagittal view)."""
+    translucent_cull: tuple[str, ...] = ("front", "back")
+    """Faces culled in each pass over a translucent mesh: ("front", "back") draws the back faces
+    then the front ones; one pass draws one side only, which halves the blending work on llvmpipe
+    and, seen from this view, reads more clearly."""
+    opaque_cull: str | None = None
+    """Faces culled on the opaque palate of the palate view (``None``: both sides drawn)."""
+    ghost_cull: str | None = None
+    """Faces culled on the translucent tongue of the palate view."""
 
 
 VIEW_SPECS: dict[str, ViewSpec] = {
     "sagittal": ViewSpec(toward_eye=(0.0, -1.0, 0.0), up=(0.0, 0.0, 1.0), fov_y_deg=16.0,
-                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True),
+                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True, translucent_cull=("back",)),
     "three-quarter": ViewSpec(toward_eye=(-0.50, -1.00, 0.80), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
-                              clip_plane=None),
+                              clip_plane=None, translucent_cull=("front",), frame_jaw=False),
     "palate": ViewSpec(toward_eye=(0.0, 0.0, -1.0), up=(-1.0, 0.0, 0.0), fov_y_deg=20.0,
                        clip_plane=None, show_jaw=False, show_electrodes=True, tongue_ghost=True,
-                       frame_palate_only=True),
+                       frame_palate_only=True, opaque_cull="front"),
 }
 
 
@@ -169,16 +180,17 @@ def parameter_ranges(model) -> np.ndarray:
     return ranges
 
 
-def framing_points(model) -> np.ndarray:
+def framing_points(model, *, jaw: bool = True) -> np.ndarray:
     """Points the fixed camera must keep in view [shape=(n, 3)] mm: the palate, the jaw at rest
     and at the ends of JH's range, and the tongue at rest and at each parameter's extremes (one at
     a time, ranges from the model's parameter table)."""
     ranges = parameter_ranges(model)
     rest = np.asarray(model.rest_vertices, dtype=np.float64)
-    jaw = np.asarray(model.jaw_vertices, dtype=np.float64)
-    parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64), jaw]
-    rotations, translations = model.jaw_transform(ranges[0].copy())
-    parts += [jaw @ np.asarray(R).T + np.asarray(t) for R, t in zip(rotations, translations)]
+    jaw_rest, jaw_in_view = np.asarray(model.jaw_vertices, dtype=np.float64), jaw
+    parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64)]
+    if jaw_in_view:
+        rotations, translations = model.jaw_transform(ranges[0].copy())
+        parts += [jaw_rest] + [jaw_rest @ np.asarray(R).T + np.asarray(t) for R, t in zip(rotations, translations)]
     weights = getattr(model, "weights", None)
     directions = getattr(model, "directions", None)
     if weights is not None and directions is not None:
@@ -323,7 +335,8 @@ class Renderer:
                 color_attachments=[ctx.renderbuffer(size, components=4)],
                 depth_attachment=ctx.depth_renderbuffer(size))
 
-        points = np.asarray(model.palate_vertices) if self.spec.frame_palate_only else framing_points(model)
+        points = (np.asarray(model.palate_vertices) if self.spec.frame_palate_only
+                  else framing_points(model, jaw=self.spec.frame_jaw))
         self.camera = fit_camera(points, self.spec, self.width / self.height)
         self._surface = load_program(ctx, "surface")
         ctx.enable_direct(GL_CLIP_DISTANCE0)
@@ -441,7 +454,7 @@ class Renderer:
         """Back faces first, then front faces, blended without writing depth."""
         mgl, ctx = self._moderngl, self.ctx
         ctx.enable(mgl.CULL_FACE)
-        for face in ("front", "back"):  # culling front faces draws the back ones first
+        for face in self.spec.translucent_cull:  # culling front faces draws the back ones first
             ctx.cull_face = face
             self._draw_surface(mesh, model_matrix, alpha=alpha, rim=rim, specular=0.25, shininess=40.0,
                                section=False)
@@ -479,13 +492,21 @@ class Renderer:
         if spec.tongue_ghost:
             # Palate view: opaque palate and teeth, translucent tongue, electrodes on top.
             opaque = 1.0 / min(PALATE_RGBA[3], TEETH_RGBA[3])  # scales every vertex's opacity to >= 1
+            if spec.opaque_cull:
+                ctx.enable(mgl.CULL_FACE)
+                ctx.cull_face = spec.opaque_cull
             self._draw_surface(self._palate, identity, alpha=opaque, rim=0.0, specular=0.15,
                                shininess=30.0, section=False)
+            ctx.disable(mgl.CULL_FACE)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
+            if spec.ghost_cull:
+                ctx.enable(mgl.CULL_FACE)
+                ctx.cull_face = spec.ghost_cull
             self._draw_surface(self._tongue, identity, alpha=0.38, rim=0.5, specular=0.2, shininess=24.0,
                                section=False)
+            ctx.disable(mgl.CULL_FACE)
             self._set_depth_write(True)
             ctx.disable(mgl.BLEND)
             if self._electrodes is not None:
