@@ -171,7 +171,24 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
             close()
 
 
+def _usual_permissions(path) -> None:
+    """Give a finished output file the permissions of a newly created file (``0666 & ~umask``);
+    the temporary file it was renamed from was private (``mkstemp`` makes ``0600``)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        os.chmod(path, 0o666 & ~umask)
+    except OSError:
+        pass
+
+
 def _write_frames(path, frames, fps, samples, rate, bar, encoder: str) -> int:
+    n = _write_frames_atomically(path, frames, fps, samples, rate, bar, encoder)
+    _usual_permissions(path)
+    return n
+
+
+def _write_frames_atomically(path, frames, fps, samples, rate, bar, encoder: str) -> int:
     with atomic_output(path) as tmp:
         first = next(frames, None)
         if first is None:
@@ -353,6 +370,7 @@ def write_png(path, rgb: np.ndarray) -> None:
 
     with atomic_output(path) as tmp:
         imsave(str(tmp), np.asarray(rgb, dtype=np.uint8), format="png")
+    _usual_permissions(path)
 
 
 def _saving_frames(frames, folder, written: list) -> Iterable[np.ndarray]:

@@ -336,3 +336,14 @@ def test_cli_still_bad_input(tmp_path, trajectory_csv):
     one_line_error(run_cli("still", "--trajectories", str(trajectory_csv), "--at", "0.1", "-o",
                            str(tmp_path / "none" / "x.png")), "does not exist")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_outputs_get_the_usual_file_permissions(tmp_path):
+    umask = os.umask(0o022)
+    try:
+        write_video(tmp_path / "a.mp4", gradient_frames(4), fps=50, encoder="thread")
+        write_png(tmp_path / "a.png", np.zeros((4, 4, 3), np.uint8))
+    finally:
+        os.umask(umask)
+    for name in ("a.mp4", "a.png"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
