@@ -10,7 +10,8 @@ Views
     From the speaker's left with the near half (y < 0) cut away along the midsagittal plane: the
     classic intraoral picture, lips on the left. The tongue's cut face shows as a flat section.
 ``three-quarter``
-    From the front left and a little above, looking into the mouth through the translucent palate.
+    From the left, a little in front and above, looking down on the tongue through the translucent
+    palate.
 ``palate``
     From below, looking up at the palate (front at the top): the 62 EPG electrodes as small discs,
     lit on contact, with the tongue as a translucent ghost and the lower jaw left out.
@@ -26,22 +27,25 @@ import numpy as np
 from synth.errors import IntraoralError
 
 from .gl import create_context
-from .meshes import SurfaceBuffers, disc
+from .meshes import MidsagittalSection, SurfaceBuffers, disc, profile_band
 
 VIEWS: tuple[str, ...] = ("sagittal", "three-quarter", "palate")
 MAX_SIZE = 4096
 """Largest width or height in pixels."""
 SHADER_DIR = Path(__file__).resolve().parent / "shaders"
+GL_CLIP_DISTANCE0 = 0x3000
+
 
 DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
 """A dark slate: translucent tissue and lit electrodes read well against it."""
 
 # Colours (RGB 0..1) and opacities of the tissues.
-TONGUE_RGBA = (0.80, 0.34, 0.37, 1.0)
-TONGUE_SECTION = (0.60, 0.19, 0.23)
-PALATE_RGBA = (0.93, 0.66, 0.66, 0.30)
-TEETH_RGBA = (0.96, 0.94, 0.86, 0.85)
-JAW_RGBA = (0.86, 0.80, 0.70, 0.22)
+TONGUE_RGBA = (0.84, 0.38, 0.40, 1.0)
+TONGUE_SECTION = (0.66, 0.22, 0.26)
+PALATE_RGBA = (0.93, 0.64, 0.64, 0.26)
+TEETH_RGBA = (0.90, 0.87, 0.78, 0.62)
+JAW_RGBA = (0.82, 0.76, 0.68, 0.12)
+PALATE_SECTION = (0.90, 0.72, 0.68)
 ELECTRODE_OFF = (0.42, 0.44, 0.48)
 ELECTRODE_ON = (1.00, 0.72, 0.10)
 
@@ -72,15 +76,30 @@ class ViewSpec:
     show_electrodes: bool = False
     tongue_ghost: bool = False
     """Translucent tongue (the palate view shows the palate and electrodes through it)."""
+    frame_jaw: bool = True
+    """Keep the whole jaw (rest and open) in the picture; off, the camera frames tongue and palate."""
+    frame_palate_only: bool = False
+    """Fit the camera to the palate and upper teeth alone (the palate view), not the whole mouth."""
+    section: bool = False
+    """Fill the tongue's cut face in the midsagittal plane (the sagittal view)."""
+    translucent_cull: tuple[str, ...] = ("front", "back")
+    """Faces culled in each pass over a translucent mesh: ("front", "back") draws the back faces
+    then the front ones; one pass draws one side only, which halves the blending work on llvmpipe
+    and, seen from this view, reads more clearly."""
+    opaque_cull: str | None = None
+    """Faces culled on the opaque palate of the palate view (``None``: both sides drawn)."""
+    ghost_cull: str | None = None
+    """Faces culled on the translucent tongue of the palate view."""
 
 
 VIEW_SPECS: dict[str, ViewSpec] = {
     "sagittal": ViewSpec(toward_eye=(0.0, -1.0, 0.0), up=(0.0, 0.0, 1.0), fov_y_deg=16.0,
-                         clip_plane=(0.0, 1.0, 0.0, 0.0)),
-    "three-quarter": ViewSpec(toward_eye=(-0.80, -0.80, 0.45), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
-                              clip_plane=None),
+                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True, translucent_cull=("back",)),
+    "three-quarter": ViewSpec(toward_eye=(-0.50, -1.00, 0.80), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
+                              clip_plane=None, translucent_cull=("front",), frame_jaw=False),
     "palate": ViewSpec(toward_eye=(0.0, 0.0, -1.0), up=(-1.0, 0.0, 0.0), fov_y_deg=20.0,
-                       clip_plane=None, show_jaw=False, show_electrodes=True, tongue_ghost=True),
+                       clip_plane=None, show_jaw=False, show_electrodes=True, tongue_ghost=True,
+                       frame_palate_only=True, opaque_cull="front"),
 }
 
 
@@ -149,21 +168,34 @@ def fit_camera(points: np.ndarray, spec: ViewSpec, aspect: float, margin: float 
                   aspect=aspect, near=near, far=far)
 
 
-def framing_points(model) -> np.ndarray:
-    """Points the fixed camera must keep in view [shape=(n, 3)] mm: palate, the jaw at rest and at
-    JH = -1 and +1, and the tongue at rest and at each parameter's extremes (A = -1 and +1 one at a
-    time)."""
+def parameter_ranges(model) -> np.ndarray:
+    """Activation range per parameter [shape=(6, 2)] (min, max) from the model's parameter table;
+    -1..1 where the table does not say."""
+    ranges = np.tile([-1.0, 1.0], (6, 1))
+    for g, row in enumerate(list(getattr(model, "parameter_table", None) or [])[:6]):
+        try:
+            ranges[g] = float(row["min"]), float(row["max"])
+        except (KeyError, TypeError, ValueError):
+            continue
+    return ranges
+
+
+def framing_points(model, *, jaw: bool = True) -> np.ndarray:
+    """Points the fixed camera must keep in view [shape=(n, 3)] mm: the palate, the jaw at rest
+    and at the ends of JH's range, and the tongue at rest and at each parameter's extremes (one at
+    a time, ranges from the model's parameter table)."""
+    ranges = parameter_ranges(model)
     rest = np.asarray(model.rest_vertices, dtype=np.float64)
-    jaw = np.asarray(model.jaw_vertices, dtype=np.float64)
-    parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64), jaw]
-    rotations, translations = model.jaw_transform(np.array([-1.0, 1.0]))  # jaw closed and fully open
-    parts += [jaw @ np.asarray(R).T + np.asarray(t) for R, t in zip(rotations, translations)]
+    jaw_rest, jaw_in_view = np.asarray(model.jaw_vertices, dtype=np.float64), jaw
+    parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64)]
+    if jaw_in_view:
+        rotations, translations = model.jaw_transform(ranges[0].copy())
+        parts += [jaw_rest] + [jaw_rest @ np.asarray(R).T + np.asarray(t) for R, t in zip(rotations, translations)]
     weights = getattr(model, "weights", None)
     directions = getattr(model, "directions", None)
     if weights is not None and directions is not None:
         offsets = np.asarray(weights)[:, :, None] * np.asarray(directions)  # (6, 420, 3)
-        parts += [rest + offsets.reshape(-1, *rest.shape)[g] * sign
-                  for g in range(offsets.shape[0]) for sign in (-1.0, 1.0)]
+        parts += [rest + offsets[g] * ranges[g, k] for g in range(min(6, offsets.shape[0])) for k in (0, 1)]
     return np.vstack(parts)
 
 
@@ -292,7 +324,8 @@ class Renderer:
         self.samples = 0 if msaa is None or int(msaa) <= 1 else min(int(msaa), int(ctx.max_samples))
 
         size = (self.width, self.height)
-        self._resolve = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=3)])
+        # RGBA resolve target: resolving into RGB and reading that back is ~2 ms slower on llvmpipe
+        self._resolve = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=4)])
         if self.samples:
             self._target = ctx.framebuffer(
                 color_attachments=[ctx.renderbuffer(size, components=4, samples=self.samples)],
@@ -302,14 +335,25 @@ class Renderer:
                 color_attachments=[ctx.renderbuffer(size, components=4)],
                 depth_attachment=ctx.depth_renderbuffer(size))
 
-        self.camera = fit_camera(framing_points(model), self.spec, self.width / self.height)
+        points = (np.asarray(model.palate_vertices) if self.spec.frame_palate_only
+                  else framing_points(model, jaw=self.spec.frame_jaw))
+        self.camera = fit_camera(points, self.spec, self.width / self.height)
         self._surface = load_program(ctx, "surface")
+        ctx.enable_direct(GL_CLIP_DISTANCE0)
         self._tongue = SurfaceBuffers(ctx, self._surface, model.rest_vertices, model.faces, TONGUE_RGBA,
                                       dynamic=True)
         self._palate = SurfaceBuffers(ctx, self._surface, model.palate_vertices, model.palate_faces,
                                       _part_colours(teeth_mask(model, "palate"), PALATE_RGBA, TEETH_RGBA))
         self._jaw = SurfaceBuffers(ctx, self._surface, model.jaw_vertices, model.jaw_faces,
                                    _part_colours(teeth_mask(model, "jaw"), JAW_RGBA, TEETH_RGBA))
+        self._section = MidsagittalSection.from_model(model) if self.spec.section else None
+        if self._section is not None:
+            colours = np.concatenate([np.asarray(TONGUE_SECTION)[None] * self._section.shade[:, None],
+                                      np.ones((len(self._section.shade), 1))], axis=1)
+            self._section_mesh = SurfaceBuffers(ctx, self._surface, self._section.points(model.rest_vertices),
+                                                self._section.faces, colours, dynamic=True,
+                                                fixed_normal=(0.0, -1.0, 0.0))
+        self._bands = self._section_bands() if self.spec.section else []
         self._setup_uniforms()
         self._electrodes = self._electrode_buffers() if self.spec.show_electrodes else None
 
@@ -317,7 +361,7 @@ class Renderer:
 
     def _setup_uniforms(self) -> None:
         cam, prog = self.camera, self._surface
-        prog["u_view_projection"].write(_matrix_bytes(cam.view_projection()))
+        prog["u_view_projection"].write(_matrix_bytes(self._flipped_view_projection()))
         prog["u_eye"].value = tuple(cam.eye)
         key = _normalise(-cam.forward * 0.8 + cam.up * 0.9 - cam.right * 0.5)
         fill = _normalise(-cam.forward * 0.7 - cam.up * 0.3 + cam.right * 0.8)
@@ -327,6 +371,36 @@ class Renderer:
         prog["u_clip_plane"].value = tuple(float(c) for c in plane)
         prog["u_section_colour"].value = TONGUE_SECTION
 
+    def _section_bands(self) -> list:
+        """The hard palate's cut face for the sagittal view: a band of bone and mucosa above the
+        midline of the model's palate height field, behind the incisors (when the model has
+        ``palate_grid_x/y/z``). Returns (mesh, follows_jaw) pairs."""
+        model = self.model
+        try:
+            gx, gy, gz = (np.asarray(getattr(model, f"palate_grid_{axis}"), dtype=np.float64) for axis in "xyz")
+        except AttributeError:
+            return []
+        if gz.shape != (len(gx), len(gy)):
+            return []
+        profile = gz[:, int(np.argmin(np.abs(gy)))]
+        above = np.nonzero(profile > 1.5)[0]  # where the palate has risen above the incisor edge
+        if len(above) == 0:
+            return []
+        band = profile_band(gx, gy, gz, upward=True, thickness_mm=4.0,
+                            x_range=(float(gx[max(above[0] - 1, 0)]), float(gx.max())))
+        if band is None:
+            return []
+        vertices, faces, depth = band
+        shade = 1.0 - 0.12 * depth[:, None]  # the mucosa side a little lighter than the bone side
+        rgba = np.concatenate([np.asarray(PALATE_SECTION)[None] * shade, np.ones((len(depth), 1))], axis=1)
+        return [(SurfaceBuffers(self.ctx, self._surface, vertices, faces, rgba, fixed_normal=(0.0, -1.0, 0.0)),
+                 False)]
+
+    def _flipped_view_projection(self) -> np.ndarray:
+        """The camera's view-projection with the picture upside down (rows read top first); the
+        front-face winding is swapped to match (``ctx.front_face = "cw"``)."""
+        return np.diag([1.0, -1.0, 1.0, 1.0]) @ self.camera.view_projection()
+
     def _electrode_buffers(self):
         ctx = self.ctx
         program = load_program(ctx, "electrode")
@@ -334,7 +408,7 @@ class Renderer:
         centres = np.asarray(self.model.electrodes, dtype=np.float32)
         self._n_electrodes = len(centres)
         cam = self.camera
-        program["u_view_projection"].write(_matrix_bytes(cam.view_projection()))
+        program["u_view_projection"].write(_matrix_bytes(self._flipped_view_projection()))
         program["u_right"].value = tuple(cam.right)
         program["u_up"].value = tuple(cam.up)
         program["u_toward_eye"].value = tuple(-cam.forward * 0.6)
@@ -380,7 +454,7 @@ class Renderer:
         """Back faces first, then front faces, blended without writing depth."""
         mgl, ctx = self._moderngl, self.ctx
         ctx.enable(mgl.CULL_FACE)
-        for face in ("front", "back"):  # culling front faces draws the back ones first
+        for face in self.spec.translucent_cull:  # culling front faces draws the back ones first
             ctx.cull_face = face
             self._draw_surface(mesh, model_matrix, alpha=alpha, rim=rim, specular=0.25, shininess=40.0,
                                section=False)
@@ -408,6 +482,7 @@ class Renderer:
         self._target.use()
         ctx.viewport = (0, 0, self.width, self.height)
         ctx.clear(*self.background, 1.0, depth=1.0)
+        ctx.front_face = "cw"  # the flipped projection mirrors the winding
         ctx.enable(mgl.DEPTH_TEST)
         ctx.disable(mgl.BLEND | mgl.CULL_FACE)
         self._set_depth_write(True)
@@ -417,13 +492,21 @@ class Renderer:
         if spec.tongue_ghost:
             # Palate view: opaque palate and teeth, translucent tongue, electrodes on top.
             opaque = 1.0 / min(PALATE_RGBA[3], TEETH_RGBA[3])  # scales every vertex's opacity to >= 1
+            if spec.opaque_cull:
+                ctx.enable(mgl.CULL_FACE)
+                ctx.cull_face = spec.opaque_cull
             self._draw_surface(self._palate, identity, alpha=opaque, rim=0.0, specular=0.15,
                                shininess=30.0, section=False)
+            ctx.disable(mgl.CULL_FACE)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
+            if spec.ghost_cull:
+                ctx.enable(mgl.CULL_FACE)
+                ctx.cull_face = spec.ghost_cull
             self._draw_surface(self._tongue, identity, alpha=0.38, rim=0.5, specular=0.2, shininess=24.0,
                                section=False)
+            ctx.disable(mgl.CULL_FACE)
             self._set_depth_write(True)
             ctx.disable(mgl.BLEND)
             if self._electrodes is not None:
@@ -436,6 +519,13 @@ class Renderer:
         else:
             self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
                                section=cut)
+            if self._section is not None:
+                self._section_mesh.update(self._section.points(vertices))
+                self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
+                                   shininess=8.0, section=False)
+            for band, follows_jaw in self._bands:
+                self._draw_surface(band, jaw if follows_jaw else identity, alpha=1.0, rim=0.0, specular=0.0,
+                                   shininess=8.0, section=False)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
@@ -454,9 +544,11 @@ class Renderer:
             source = self._resolve
         else:
             source = self._target
-        data = source.read(components=3, alignment=1)
-        image = np.frombuffer(data, dtype=np.uint8).reshape(self.height, self.width, 3)
-        return np.ascontiguousarray(image[::-1])
+        # The projection is flipped vertically (see _setup_uniforms), so OpenGL's bottom-up rows
+        # come out top row first: no copy to flip the picture.
+        data = bytearray(self.width * self.height * 3)
+        source.read_into(data, components=3, alignment=1)
+        return np.frombuffer(data, dtype=np.uint8).reshape(self.height, self.width, 3)
 
     def _set_depth_write(self, on: bool) -> None:
         self._target.depth_mask = on

@@ -6,7 +6,8 @@
   cardinals (``123`` -> hundra tjugo tre), thousands with spaces (``10 000``), years 1100-2099
   (``1987`` -> nitton hundra åttio sju, ``2024`` -> två tusen tjugo fyra), decimals with a comma or a
   point (``3,14`` -> tre komma fjorton; after a leading zero or beyond two digits, digit by digit),
-  ordinals (``3:e`` -> tredje), clock times (``14:30`` -> fjorton trettio), a minus sign.
+  ordinals (``3:e`` -> tredje), clock times (``14:30`` or ``21.15`` -> tjugo ett femton: a point
+  followed by two digits after an hour 0-24 is a time, not a decimal), a minus sign.
 - Abbreviations of ``rules/abbreviations.txt`` are expanded (t.ex. -> till exempel); their dots
   are not phrase breaks. Short all-capital words the lexicon does not know are spelt out (SVT).
 - Punctuation ``. , ; : ! ? … ( ) [ ] { } – —`` and a free-standing ``-`` end a phrase; quotes,
@@ -78,9 +79,8 @@ def _scanner() -> re.Pattern:
     abbrev_alt = "|".join(re.escape(a) for a in abbrevs)
     letter = r"(?:[^\W\d_][\u0300-\u036f]*)"
     return re.compile(
-        rf"(?P<space>\s+)"
-        rf"|(?P<abbr>(?<![^\W\d_])(?:{abbrev_alt})(?![^\W\d_]))"
-        rf"|(?P<time>(?<![0-9])[0-9]{{1,2}}:[0-9]{{2}}(?![0-9]))"
+        rf"(?P<abbr>(?<![^\W\d_])(?:{abbrev_alt})(?![^\W\d_]))"
+        rf"|(?P<time>(?<![0-9])(?:[01]?[0-9]|2[0-4])[:.][0-5][0-9](?![0-9]|[,.][0-9]))"
         rf"|(?P<ordinal>(?<![0-9])[0-9]{{1,2}}:[ae](?![^\W\d_]))"
         rf"|(?P<minus>(?:(?<=\s)|^)[-−](?=[0-9]))"
         rf"|(?P<number>(?:[0-9]{{1,3}}(?:[ \u00a0][0-9]{{3}}(?![0-9]))+|[0-9]+)(?:[,.][0-9]+)?)"
@@ -89,7 +89,8 @@ def _scanner() -> re.Pattern:
         rf"|(?P<brk>[{re.escape(BREAK_CHARS)}]|(?:(?<=\s)|^)-(?=\s|$))"
         rf"|(?P<dash>-)"
         rf"|(?P<sep>[{re.escape(SEPARATOR_CHARS)}])"
-        rf"|(?P<symbol>[{re.escape(''.join(SYMBOL_WORDS))}])",
+        rf"|(?P<symbol>[{re.escape(''.join(SYMBOL_WORDS))}])"
+        rf"|(?P<bad>\S)",
         re.IGNORECASE,
     )
 
@@ -199,20 +200,19 @@ def normalise(text: str, *, known: Callable[[str], bool] | None = None) -> list[
     abbrevs = abbreviations()
     phrases: list[Phrase] = []
     current: Phrase = []
-    pos = 0
-    end = len(text)
-    while pos < end:
-        match = scanner.match(text, pos)
-        if match is None or match.end() == pos:
-            raise unreadable(text, pos)
+    for match in scanner.finditer(text):  # whitespace between matches is skipped
         kind = match.lastgroup
-        span = (match.start(), match.end())
         piece = match.group()
+        span = match.span()
+        pos = span[0]
         if kind == "word":
-            for k, ch in enumerate(piece):
-                if not _is_latin_letter(ch):
-                    raise unreadable(text, pos + k)
-            word = unicodedata.normalize("NFC", piece)
+            if piece.isascii():
+                word = piece
+            else:
+                for k, ch in enumerate(piece):
+                    if not _is_latin_letter(ch):
+                        raise unreadable(text, pos + k)
+                word = unicodedata.normalize("NFC", piece)
             lower = word.lower()
             if (2 <= len(word) <= 3 and word.isupper() and all(c in SPELLABLE for c in lower)
                     and not (known and known(lower))):
@@ -224,7 +224,7 @@ def normalise(text: str, *, known: Callable[[str], bool] | None = None) -> list[
         elif kind == "number":
             current.extend(Token(w, span) for w in read_number(piece))
         elif kind == "time":
-            hours, minutes = piece.split(":")
+            hours, minutes = re.split("[:.]", piece)
             words = cardinal(int(hours))
             if minutes != "00":
                 words += (digits(minutes) if minutes.startswith("0") else cardinal(int(minutes)))
@@ -239,8 +239,9 @@ def normalise(text: str, *, known: Callable[[str], bool] | None = None) -> list[
             if current:
                 phrases.append(current)
                 current = []
-        # space, sep, hyphen, dash: word separators only
-        pos = match.end()
+        elif kind == "bad":
+            raise unreadable(text, pos)
+        # sep, hyphen, dash: word separators only
     if current:
         phrases.append(current)
     return phrases
