@@ -580,15 +580,14 @@ def build_jaw_mesh():
     wall = np.stack([np.stack([x + (outward[k] + chin[k] * front) * nx, y + (outward[k] + chin[k] * front) * ny,
                                ztop + heights[k]], -1) for k in range(len(heights))], axis=1)
     v2, f2 = _grid_mesh(wall)
-    # Rami: a plate on each side from behind the molars up to the condyle at the hinge.
-    u = np.linspace(0.0, 1.0, 12)[:, None]
-    w = np.linspace(0.0, 1.0, 10)[None, :]
-    hinge_x, hinge_z = JAW_HINGE[0], JAW_HINGE[2]
+    # Rami: a plate on each side from behind the molars, rising backwards towards the hinge (cut off
+    # at the occlusal level + 12 mm, so the picture stays on the mouth).
+    u = np.linspace(0.0, 1.0, 10)[:, None]
+    w = np.linspace(0.0, 1.0, 8)[None, :]
     plates, plate_faces = [], []
     for side in (-1.0, 1.0):
-        bottom = np.stack(np.broadcast_arrays(40 + 38 * u, side * (29 + 15 * u), -34.0 + 6 * u), -1)
-        top = np.stack(np.broadcast_arrays(48 + (hinge_x - 48) * u, side * (29 + 17 * u),
-                                           -1.0 + (hinge_z - 3.0 + 1.0) * u ** 0.7 - 6 * np.sin(np.pi * u) * u), -1)
+        bottom = np.stack(np.broadcast_arrays(40 + 30 * u, side * (29 + 12 * u), -34.0 + 6 * u), -1)
+        top = np.stack(np.broadcast_arrays(48 + 20 * u, side * (29 + 13 * u), -1.0 + 13.0 * u), -1)
         pts = bottom[:, 0, None, :] * (1 - w[..., None]) + top[:, 0, None, :] * w[..., None]
         pv, pf = _grid_mesh(pts)
         plates.append(pv)
