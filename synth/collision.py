@@ -124,6 +124,12 @@ class GridLookup:
         table = np.vstack([table, np.zeros((1, 6))])
         self.table = table
         self.table32 = table.astype(np.float32)
+        # The cell plane through the nearest corner as (n_x, n_y, n_z, n . corner): one gather and
+        # one dot product per point decide; corners are gathered only for the points that hit.
+        self.planes = np.ascontiguousarray(np.concatenate(
+            [table[:, 3:], np.einsum("ij,ij->i", table[:, :3], table[:, 3:])[:, None]], axis=1))
+        self.corners = np.ascontiguousarray(table[:, :3])
+        self.planes32 = self.planes.astype(np.float32)
         self.outside = len(table) - 1
 
     def rows(self, px, py):
@@ -140,13 +146,13 @@ class GridLookup:
 
     def correct_in_place(self, points, upper):
         """Correct ``points`` [shape=(..., 3)] in place; returns the hit mask."""
-        px, py, pz = points[..., 0], points[..., 1], points[..., 2]
-        t = np.take(self.table, self.rows(px, py), axis=0)
-        above = (px - t[..., 0]) * t[..., 3]
-        above += (py - t[..., 1]) * t[..., 4]
-        above += (pz - t[..., 2]) * t[..., 5]
+        rows = self.rows(points[..., 0], points[..., 1])
+        q = np.take(self.planes, rows, axis=0)
+        above = np.einsum("...c,...c->...", points, q[..., :3])
+        above -= q[..., 3]
         hit = above > 0 if upper else above < 0
-        np.copyto(points, t[..., :3], where=hit[..., None])
+        if hit.any():
+            points[hit] = self.corners[rows[hit]]
         return hit
 
     def correct_xyz(self, px, py, pz, upper):

@@ -142,12 +142,11 @@ def virtual_epg(model, shapes: Shapes, *, tolerance_mm: float | None = None,
 
     pts = np.take(verts, pairs["vertices"], axis=1).astype(np.float32)  # (n, U, 3)
     lookup = _lookup(model.palate_grid_x, model.palate_grid_y, model.palate_grid_z)
-    t = np.take(lookup.table32, lookup.rows(pts[..., 0], pts[..., 1]), axis=0)
-    above = (pts[..., 0] - t[..., 0]) * t[..., 3]
-    above += (pts[..., 1] - t[..., 1]) * t[..., 4]
-    above += (pts[..., 2] - t[..., 2]) * t[..., 5]
-    touching = above >= -tol  # off the grid the normal is zero: not touching (0 >= -tol needs tol > 0)
-    touching &= np.any(t[..., 3:] != 0, axis=-1)
+    rows = lookup.rows(pts[..., 0], pts[..., 1])
+    q = np.take(lookup.planes32, rows, axis=0)
+    above = np.einsum("...c,...c->...", pts, q[..., :3])
+    above -= q[..., 3]
+    touching = (above >= -tol) & (rows != lookup.outside) & (q[..., 2] != 0)  # off the grid: no contact
     # Squared distance of each (electrode, candidate) pair; per electrode the nearest touching and
     # the nearest non-touching candidate decide (the nearest vertex touches when the first is nearer).
     local = pairs["local"]
