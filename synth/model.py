@@ -253,6 +253,10 @@ def model_from_arrays(loaded: dict, meta: dict, source="(arrays)") -> TongueMode
         step = np.diff(arrays[f"{g}_grid_x"])
         if not np.allclose(step, 2.0) or not np.allclose(np.diff(arrays[f"{g}_grid_y"]), 2.0):
             _fail(path, f"{g} boundary grid must be sampled every 2 mm")
+        for axis in ("x", "y"):
+            c = arrays[f"{g}_grid_{axis}"]
+            if not np.allclose(c / 2.0, np.round(c / 2.0)):
+                _fail(path, f"{g} boundary grid {axis} samples must lie on even integer millimetres")
     table = meta.get("parameters")
     names = [p.get("name") for p in table] if isinstance(table, list) else None
     if names is None or sorted(names) != sorted(PARAMETERS):

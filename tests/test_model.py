@@ -161,7 +161,7 @@ def test_bad_activations_are_refused(model):
         deform(model, np.zeros((4, 5)))
 
 
-@pytest.mark.parametrize("damage", ["truncated", "empty", "not_zip", "missing_array", "bad_version"])
+@pytest.mark.parametrize("damage", ["truncated", "empty", "not_zip", "missing_array", "bad_version", "odd_grid"])
 def test_broken_model_file_gives_one_line(tmp_path, damage, model):
     import json
     import zipfile
@@ -179,6 +179,8 @@ def test_broken_model_file_gives_one_line(tmp_path, damage, model):
             arrays = {k: z[k] for k in z.files}
         if damage == "missing_array":
             del arrays["weights"]
+        elif damage == "odd_grid":
+            arrays["palate_grid_x"] = arrays["palate_grid_x"] + 1.0
         else:
             meta = json.loads(str(arrays["metadata"]))
             meta["format_version"] = 99
