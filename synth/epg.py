@@ -39,7 +39,7 @@ def _upper_surface(model) -> np.ndarray:
     return np.nonzero(~np.asarray(model.underside, bool))[0]
 
 
-def electrode_candidates(model) -> np.ndarray:
+def electrode_candidates(model, samples: int | None = None) -> np.ndarray:
     """Candidate vertex indices [shape=(62, K)] per electrode (stored in the model file, else
     computed once and cached on the model).
 
@@ -61,7 +61,10 @@ def electrode_candidates(model) -> np.ndarray:
     upper = _upper_surface(model)
     rng = np.random.default_rng(20030101)
     lo, hi = model.parameter_ranges[:, 0], model.parameter_ranges[:, 1]
-    acts = rng.uniform(lo, hi, size=(CANDIDATE_SAMPLES, 6))
+    # The builder stores lists from CANDIDATE_SAMPLES shapes; a model file without them gets
+    # quicker lists from a third as many, computed once per process.
+    count = samples if samples is not None else CANDIDATE_SAMPLES // 3
+    acts = rng.uniform(lo, hi, size=(count, 6))
     corners = np.array(np.meshgrid(*[[a, 0.0, b] for a, b in zip(lo, hi)], indexing="ij")).reshape(6, -1).T
     acts = np.vstack([np.zeros((1, 6)), corners, acts])
     electrodes = np.asarray(model.electrodes, float)

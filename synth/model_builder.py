@@ -743,10 +743,10 @@ def build_model() -> dict:
 
 def build_model_with_candidates() -> dict:
     """:func:`build_model` plus the EPG electrodes' candidate vertex lists (precomputed for speed)."""
-    from synth.epg import electrode_candidates
+    from synth.epg import CANDIDATE_SAMPLES, electrode_candidates
     from synth.model import model_from_arrays
 
     arrays = build_model()
     model = model_from_arrays(dict(arrays), arrays["metadata"], source="(builder)")
-    arrays["electrode_candidates"] = electrode_candidates(model)
+    arrays["electrode_candidates"] = electrode_candidates(model, samples=CANDIDATE_SAMPLES)
     return arrays

@@ -164,3 +164,16 @@ def test_cli_epg_bad_input_one_line_exit_2(case, tmp_path, tip_csv):
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     assert not out.exists()
+
+
+def test_lab_model_without_candidate_lists_gets_its_own(tmp_path, model):
+    with np.load(DEFAULT_MODEL_PATH) as z:
+        arrays = {k: z[k] for k in z.files if k not in ("electrode_candidates", "palate_teeth", "jaw_teeth")}
+    path = tmp_path / "lab.npz"
+    np.savez(path, **arrays)
+    lab = load_model(path)
+    assert lab.electrode_candidates is None
+    shapes = resolve_collisions(lab, deform(lab, np.random.default_rng(4).uniform(-1, 1, (300, 6))))
+    own, shipped = virtual_epg(lab, shapes), virtual_epg(model, shapes)
+    assert shipped.contacts.sum() > 300
+    assert (own.contacts != shipped.contacts).mean() < 0.01
