@@ -416,7 +416,8 @@ def register_audio(sub, parent) -> None:
     p.add_argument("--voice", choices=("formant", "espeak"), default="formant",
                    help="formant: the built-in Klatt-style voice (default); espeak: espeak-ng's own voice")
     p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast; default 1)")
-    p.add_argument("--rules", metavar="DIR", help="folder with alternative timing rule files (as for 'timeline')")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files: durations.rules (as for "
+                   "'timeline') and formants.rules; each file found there replaces the shipped one")
     p.add_argument("--sample-rate", type=int, default=None, metavar="HZ",
                    help="output sample rate in Hz (default 22050 for the formant voice, espeak's own for espeak)")
     p.set_defaults(run=run_audio)

@@ -7,24 +7,28 @@ Three steps, each vectorised:
    boundaries at the control rate (:data:`CONTROL_PERIOD_S`); source levels are interpolated at the
    sample rate so bursts are sharp. F0 comes from :mod:`synth.prosody`.
 2. Sources: a KLGLOTT88-style glottal flow derivative at the F0 contour (phase accumulation over all
-   samples at once), aspiration and frication noise from a seeded generator, stop bursts.
-3. Filters: the cascade (nasal zero, nasal pole, F1..F5) and the parallel frication branch (F2, F3,
-   F4 and two fixed noise resonators plus a bypass) run as second-order sections whose coefficients
-   change every control frame: each frame is one ``scipy.signal.lfilter`` call whose initial state is
-   rebuilt from the section's last two inputs and outputs (direct-form-I continuity), so coefficient
-   changes cause no clicks and there is no Python loop over samples.
+   samples at once) with jitter and shimmer, aspiration and frication noise from a seeded generator,
+   stop bursts.
+3. Filters: the cascade (nasal zero, nasal pole, F1..F4, fixed F5..F7) and the parallel branch
+   (F2, F3, F4, two fixed noise resonators N5 and N6 that also carry the voice above 4 kHz, and a
+   bypass) are second-order sections whose coefficients change every control frame.
+   :func:`time_varying_section` computes the direct-form-I recursion with the state carried across
+   frames without a Python loop over samples: all frames run side by side, and the state each frame
+   starts from comes out of an associative scan (equal to filtering frame by frame with
+   ``scipy.signal.lfilter`` and a rebuilt ``zi``; tested), so coefficient changes cause no clicks.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from scipy.signal import lfilter
 
-from rules import read_rule_text, rule_file
 from synth import phoneset
 from synth.errors import IntraoralError
 from synth.prosody import f0_contour, intensity_offset_db
@@ -53,7 +57,8 @@ OUTPUT_PEAK = 0.8
 """The waveform is scaled so its largest sample is this (full scale is 1.0)."""
 PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
 _OFF_DB = -60.0
-_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap", "hf"}
+_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms",
+                 "coart", "nasal", "tap", "hf"}
 _GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "HV5", "HV6", "FNP", "BNP", "BNZ",
                 "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms", "unaspirated_vot_ms"}
 RULE_FILE = "formants.rules"
@@ -182,10 +187,26 @@ def parse_formant_rules(text: str, path: str = RULE_FILE) -> FormantRules:
     return FormantRules(phones=phones, settings=settings, path=path)
 
 
-@lru_cache(maxsize=1)
-def load_formant_rules() -> FormantRules:
-    """The shipped ``rules/formants.rules``, parsed once."""
-    return parse_formant_rules(read_rule_text(RULE_FILE), str(rule_file(RULE_FILE)))
+def load_formant_rules(path: str | os.PathLike | None = None) -> FormantRules:
+    """Parse ``formants.rules``: ``path``, else the one in ``$INTRAORAL_RULES`` (the CLI's
+    ``--rules DIR``) when that folder has one, else the shipped file. Cached until the file changes."""
+    from rules.loader import rule_path
+
+    target = Path(path) if path is not None else rule_path(RULE_FILE)
+    try:
+        stat = target.stat()
+    except OSError as exc:
+        raise IntraoralError(f"{target}: cannot read formant rules: {exc.strerror}") from None
+    return _parse_cached(str(target), (stat.st_mtime_ns, stat.st_size))
+
+
+@lru_cache(maxsize=4)
+def _parse_cached(path: str, _version: tuple) -> FormantRules:
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise IntraoralError(f"{path}: cannot read formant rules: {exc}") from None
+    return parse_formant_rules(text, path)
 
 
 def acoustics(rules: FormantRules, symbol: str) -> PhoneAcoustics:

@@ -100,3 +100,35 @@ def test_bad_input_gives_one_line_exit_2_and_no_file(tmp_path, args, message):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
+
+
+def test_rules_folder_replaces_the_formant_rules(tmp_path):
+    from rules import read_rule_text
+
+    shipped = read_rule_text("formants.rules")
+    assert "\nɑː   600  900 " in shipped
+    custom = tmp_path / "custom"
+    custom.mkdir()
+    (custom / "formants.rules").write_text(shipped.replace("\nɑː   600  900 ", "\nɑː   600 1400 "), encoding="utf-8")
+    default, changed = tmp_path / "default.wav", tmp_path / "changed.wav"
+    assert run_cli("audio", "mat", "-o", str(default)).returncode == 0
+    result = run_cli("audio", "mat", "--rules", str(custom), "-o", str(changed))
+    assert result.returncode == 0, result.stderr
+    assert default.read_bytes() != changed.read_bytes()
+
+
+def test_syntax_error_in_a_rules_folder_names_file_line_and_column(tmp_path):
+    from rules import read_rule_text
+
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    lines = read_rule_text("formants.rules").splitlines()
+    number = next(i for i, line in enumerate(lines, start=1) if line.startswith("s "))
+    lines[number - 1] = lines[number - 1].replace("AF=58", "AF=loud")
+    (broken / "formants.rules").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    out = tmp_path / "out.wav"
+    result = run_cli("audio", "hej", "--rules", str(broken), "-o", str(out))
+    assert result.returncode == 2
+    column = lines[number - 1].index("AF=loud") + 1
+    assert f"formants.rules:{number}:{column}: expected a number for AF" in result.stderr
+    assert not out.exists()
