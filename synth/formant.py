@@ -332,6 +332,104 @@ def _smooth(track: np.ndarray, width: int) -> np.ndarray:
     return np.stack([np.convolve(padded[:, k], kernel, mode="valid") for k in range(track.shape[1])], axis=1)
 
 
+class _Keyframes:
+    """The keypoints of every parameter, filled phone by phone by :func:`control_tracks`."""
+
+    def __init__(self) -> None:
+        self.formants = [_Keys() for _ in range(4)]
+        self.bandwidths = [_Keys() for _ in range(4)]
+        self.nasal_zero = _Keys()
+        self.high_voice = _Keys()
+        self.intrinsic_f0 = _Keys()
+        self.parallel = [_Keys() for _ in PARALLEL_KEYS]
+        self.voicing = _Keys()
+        self.aspiration = _Keys()
+        self.frication = _Keys()
+
+
+def _stress_of(timeline: Timeline, phone: TimedPhone) -> int | None:
+    if phone.syllable is None or not 0 <= phone.syllable < len(timeline.syllables):
+        return None
+    return timeline.syllables[phone.syllable].stress
+
+
+def _place_filter_targets(keys: _Keyframes, phone: TimedPhone, ac: PhoneAcoustics, targets: list[float],
+                          edge: float, hold_end: float, stress: int | None, g: dict) -> None:
+    """Formant, bandwidth, nasal-zero, high-voice and intrinsic-F0 keypoints of one phone."""
+    s, e = phone.start, phone.end
+    d = e - s
+    is_vowel = phoneset.is_vowel(phone.phone)
+    glide = [ac.settings.get(f"end_F{k + 1}") for k in range(3)] + [None]
+    for k in range(4):
+        keys.formants[k].add(s + edge, targets[k])
+        if is_vowel and glide[k] is not None and d > 0.08:
+            # an offglide: the target holds to mid-vowel, then moves to the end value
+            keys.formants[k].add(s + max(edge, 0.5 * d), targets[k])
+            keys.formants[k].add(hold_end, glide[k])
+        else:
+            keys.formants[k].add(hold_end, targets[k])
+        keys.bandwidths[k].add(s + edge, ac.bandwidths_hz[k])
+        keys.bandwidths[k].add(hold_end, ac.bandwidths_hz[k])
+    zero = ac.get("nasal", g["FNP"]) or g["FNP"]
+    for t in (s + edge, e - edge):
+        keys.nasal_zero.add(t, zero)
+        keys.high_voice.add(t, ac.get("hf"))
+    if is_vowel and stress:  # intrinsic F0 shows mostly in stressed vowels
+        bump = INTRINSIC_F0_HZ.get(phoneset.features(phone.phone).height, 0.0)
+        keys.intrinsic_f0.add(s + edge, bump)
+        keys.intrinsic_f0.add(e - edge, bump)
+
+
+def _place_sources(keys: _Keyframes, phone: TimedPhone, ac: PhoneAcoustics, release: float, vot: float,
+                   aspiration_db: float, stress: int | None) -> None:
+    """Voicing, aspiration, frication/burst and noise-spectrum keypoints of one phone."""
+    s, e = phone.start, phone.end
+    d = e - s
+    manner = phoneset.features(phone.phone).manner
+    src = min(0.006, 0.25 * d)  # source edges of a few ms
+    level = ac.get("AV")
+    if level > 0 and stress == 0:
+        level += UNSTRESSED_DB
+    keys.voicing.add(s + src, level)
+    if ac.get("tap") and d > 0.03:
+        keys.voicing.add(s + 0.3 * d, level)
+        keys.voicing.add(s + 0.5 * d, ac.get("tap"))
+        keys.voicing.add(s + 0.7 * d, level)
+    keys.voicing.add(e - 0.001 if manner == "stop" and level == 0.0 else e - src, level)
+
+    noisy = False
+    if manner == "stop":
+        burst = ac.get("burst")
+        burst_s = min(ac.get("burst_ms") / 1000.0, 0.5 * max(vot, 0.004))
+        keys.frication.add(s + src, 0.0)
+        if burst > 0 and release > s + src:
+            keys.frication.add(release - 0.0005, 0.0)
+            keys.frication.add(release, burst)
+            keys.frication.add(release + 0.6 * burst_s, burst)
+            keys.frication.add(release + burst_s, 0.0)
+            noisy = True
+        keys.frication.add(e - 0.0005, 0.0)
+        keys.aspiration.add(s + src, 0.0)
+        if aspiration_db > 0 and vot > 0.005:
+            keys.aspiration.add(release, 0.0)
+            keys.aspiration.add(release + 0.5 * burst_s, aspiration_db)
+            keys.aspiration.add(e - 0.003, aspiration_db)
+        else:
+            keys.aspiration.add(e - src, 0.0)
+    else:
+        frication = ac.get("AF")
+        f_edge = min(0.015, 0.25 * d) if frication > 0 else src
+        keys.frication.add(s + f_edge, frication)
+        keys.frication.add(e - f_edge, frication)
+        noisy = frication > 0
+        keys.aspiration.add(s + src, aspiration_db)
+        keys.aspiration.add(e - src, aspiration_db)
+    if noisy:
+        for k, key in enumerate(PARALLEL_KEYS):
+            keys.parallel[k].add(s, ac.get(key, _OFF_DB))
+            keys.parallel[k].add(e, ac.get(key, _OFF_DB))
+
+
 def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | None = None) -> ControlTracks:
     """Parameter tracks of ``timeline`` at ``sample_rate`` Hz (see :class:`ControlTracks`).
 
@@ -358,16 +456,7 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     symbols = [p.phone for p in phones]
     table = [None if s == phoneset.PAUSE else acoustics(rules, s) for s in symbols]
     schwa = rules.phones["ə"]
-
-    formant_keys = [_Keys() for _ in range(4)]
-    bandwidth_keys = [_Keys() for _ in range(4)]
-    nasal_keys = _Keys()
-    high_voice_keys = _Keys()
-    intrinsic = _Keys()
-    parallel_keys = [_Keys() for _ in PARALLEL_KEYS]
-    av, ah, af = _Keys(), _Keys(), _Keys()
-    vowel_tr = g["vowel_transition_ms"] / 1000.0
-    cons_tr = g["consonant_transition_ms"] / 1000.0
+    keys = _Keyframes()
 
     for i, (phone, ac) in enumerate(zip(phones, table)):
         s, e = phone.start, phone.end
@@ -376,115 +465,45 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
             continue
         if ac is None:  # pause: silence; formants hold their neighbours' values
             edge = min(0.01, 0.3 * d)
-            for keys in (av, ah, af):
-                keys.add(s + edge, 0.0)
-                keys.add(e - edge, 0.0)
+            for source in (keys.voicing, keys.aspiration, keys.frication):
+                source.add(s + edge, 0.0)
+                source.add(e - edge, 0.0)
             continue
         is_vowel = phoneset.is_vowel(phone.phone)
-        manner = phoneset.features(phone.phone).manner
+        is_stop = phoneset.features(phone.phone).manner == "stop"
         # formant targets: consonants pulled towards their vowel, short vowels towards their consonants
         if is_vowel:
             targets = _vowel_targets(ac, d, symbols, i, table, schwa)
         else:
             targets = _consonant_targets(ac, symbols, i, table, schwa)
-        edge = min(vowel_tr if is_vowel else cons_tr, 0.35 * d)
-        vot = min(ac.get("vot_ms") / 1000.0, 0.45 * d) if manner == "stop" else 0.0
-        aspiration = ac.get("AH")
-        if manner == "stop" and ac.get("AV") == 0.0 and _unaspirated(symbols, i):
+        edge = min(g["vowel_transition_ms" if is_vowel else "consonant_transition_ms"] / 1000.0, 0.35 * d)
+        vot = min(ac.get("vot_ms") / 1000.0, 0.45 * d) if is_stop else 0.0
+        aspiration_db = ac.get("AH")
+        if is_stop and ac.get("AV") == 0.0 and _unaspirated(symbols, i):
             vot = min(vot, g["unaspirated_vot_ms"] / 1000.0)
-            aspiration = 0.0
+            aspiration_db = 0.0
         release = e - vot
-        hold_end = max(s + edge, release) if manner == "stop" else e - edge
-        glide = [ac.settings.get(f"end_F{k + 1}") for k in range(3)] + [None]
-        for k in range(4):
-            formant_keys[k].add(s + edge, targets[k])
-            if is_vowel and glide[k] is not None and d > 0.08:
-                # an offglide: the target holds to mid-vowel, then moves to the end value
-                formant_keys[k].add(s + max(edge, 0.5 * d), targets[k])
-                formant_keys[k].add(hold_end, glide[k])
-            else:
-                formant_keys[k].add(hold_end, targets[k])
-            bandwidth_keys[k].add(s + edge, ac.bandwidths_hz[k])
-            bandwidth_keys[k].add(hold_end, ac.bandwidths_hz[k])
-        zero = ac.get("nasal", g["FNP"]) or g["FNP"]
-        nasal_keys.add(s + edge, zero)
-        nasal_keys.add(e - edge, zero)
-        high_voice_keys.add(s + edge, ac.get("hf"))
-        stressed = (phone.syllable is not None and phone.syllable < len(timeline.syllables)
-                    and timeline.syllables[phone.syllable].stress > 0)
-        if is_vowel and stressed:  # intrinsic F0 shows mostly in stressed vowels
-            bump = INTRINSIC_F0_HZ.get(phoneset.features(phone.phone).height, 0.0)
-            intrinsic.add(s + edge, bump)
-            intrinsic.add(e - edge, bump)
-        high_voice_keys.add(e - edge, ac.get("hf"))
-
-        # source levels (sample rate), edges of a few ms
-        src = min(0.006, 0.25 * d)
-        level = ac.get("AV")
-        if level > 0 and phone.syllable is not None and phone.syllable < len(timeline.syllables) \
-                and timeline.syllables[phone.syllable].stress == 0:
-            level += UNSTRESSED_DB
-        av.add(s + src, level)
-        if ac.get("tap") and d > 0.03:
-            av.add(s + 0.3 * d, level)
-            av.add(s + 0.5 * d, ac.get("tap"))
-            av.add(s + 0.7 * d, level)
-        if manner == "stop" and level == 0.0:
-            av.add(e - 0.001, 0.0)
-        else:
-            av.add(e - src, level)
-
-        noisy = False
-        if manner == "stop":
-            burst = ac.get("burst")
-            burst_s = min(ac.get("burst_ms") / 1000.0, 0.5 * max(vot, 0.004))
-            af.add(s + src, 0.0)
-            if burst > 0 and release > s + src:
-                af.add(release - 0.0005, 0.0)
-                af.add(release, burst)
-                af.add(release + 0.6 * burst_s, burst)
-                af.add(release + burst_s, 0.0)
-                noisy = True
-            af.add(e - 0.0005, 0.0)
-            asp = aspiration
-            ah.add(s + src, 0.0)
-            if asp > 0 and vot > 0.005:
-                ah.add(release, 0.0)
-                ah.add(release + 0.5 * burst_s, asp)
-                ah.add(e - 0.003, asp)
-            else:
-                ah.add(e - src, 0.0)
-        else:
-            fr = ac.get("AF")
-            f_edge = min(0.015, 0.25 * d) if fr > 0 else src
-            af.add(s + f_edge, fr)
-            af.add(e - f_edge, fr)
-            noisy = fr > 0
-            asp = ac.get("AH")
-            ah.add(s + src, asp)
-            ah.add(e - src, asp)
-        if noisy:
-            for k, key in enumerate(PARALLEL_KEYS):
-                parallel_keys[k].add(s, ac.get(key, _OFF_DB))
-                parallel_keys[k].add(e, ac.get(key, _OFF_DB))
+        hold_end = max(s + edge, release) if is_stop else e - edge
+        stress = _stress_of(timeline, phone)
+        _place_filter_targets(keys, phone, ac, targets, edge, hold_end, stress, g)
+        _place_sources(keys, phone, ac, release, vot, aspiration_db, stress)
 
     smooth = int(round(g["smoothing_ms"] / 1000.0 / CONTROL_PERIOD_S))
-    defaults = schwa.formants_hz
-    formants = np.stack([formant_keys[k].track(frame_t, defaults[k]) for k in range(4)], axis=1)
-    bandwidths = np.stack([bandwidth_keys[k].track(frame_t, schwa.bandwidths_hz[k]) for k in range(4)], axis=1)
-    nasal_zero = nasal_keys.track(frame_t, g["FNP"])
-    high_voice = high_voice_keys.track(frame_t, 0.0)
-    parallel = np.stack([parallel_keys[k].track(frame_t, _OFF_DB) for k in range(len(PARALLEL_KEYS))], axis=1)
-    f0 = f0_contour(timeline, frame_t) + _smooth(intrinsic.track(frame_t, 0.0), 4)
-    level = np.interp(sample_t, frame_t, intensity_offset_db(timeline, frame_t, f0)) if n_samples else np.zeros(0)
-    voicing_db = av.track(sample_t, 0.0)
-    voicing_db = np.where(voicing_db > 0.5, np.maximum(voicing_db + level, 1.0), voicing_db)
+    formants = np.stack([keys.formants[k].track(frame_t, schwa.formants_hz[k]) for k in range(4)], axis=1)
+    bandwidths = np.stack([keys.bandwidths[k].track(frame_t, schwa.bandwidths_hz[k]) for k in range(4)], axis=1)
+    parallel = np.stack([k.track(frame_t, _OFF_DB) for k in keys.parallel], axis=1)
+    f0 = f0_contour(timeline, frame_t) + _smooth(keys.intrinsic_f0.track(frame_t, 0.0), 4)
+    loudness_db = np.interp(sample_t, frame_t, intensity_offset_db(timeline, frame_t, f0))
+    voicing_db = keys.voicing.track(sample_t, 0.0)
+    voicing_db = np.where(voicing_db > 0.5, np.maximum(voicing_db + loudness_db, 1.0), voicing_db)
     return ControlTracks(
         sample_rate=sample_rate, hop=hop, n_samples=n_samples,
         formants_hz=_smooth(formants, smooth), bandwidths_hz=_smooth(bandwidths, smooth),
-        nasal_zero_hz=_smooth(nasal_zero, smooth), high_voice_db=_smooth(high_voice, smooth), parallel_db=_smooth(parallel, 2), f0_hz=f0,
-        voicing_db=voicing_db, aspiration_db=ah.track(sample_t, 0.0),
-        frication_db=af.track(sample_t, 0.0),
+        nasal_zero_hz=_smooth(keys.nasal_zero.track(frame_t, g["FNP"]), smooth),
+        high_voice_db=_smooth(keys.high_voice.track(frame_t, 0.0), smooth),
+        parallel_db=_smooth(parallel, 2), f0_hz=f0,
+        voicing_db=voicing_db, aspiration_db=keys.aspiration.track(sample_t, 0.0),
+        frication_db=keys.frication.track(sample_t, 0.0),
     )
 
 
