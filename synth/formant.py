@@ -668,7 +668,7 @@ def synthesise(tracks: ControlTracks, rules: FormantRules | None = None, *, seed
     breath = 0.02 * voicing * np.where(open_phase, 1.0, 0.3)
     excitation = voicing * voice + (aspiration + breath) * hiss
 
-    # cascade: nasal zero, nasal pole, F1..F4, fixed F5
+    # cascade: nasal zero, nasal pole, F1..F4 (time-varying), then the fixed F5..F7
     n_frames = tracks.formants_hz.shape[0]
     ones = np.ones(n_frames)
     fnp = np.minimum(g["FNP"] * ones, nyquist_cap)
