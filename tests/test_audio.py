@@ -163,16 +163,17 @@ def test_sibilants_have_most_energy_above_3_khz(fricative):
     assert band_energy_fraction(x, SR, *mid, 3000) > 0.6
 
 
-def test_s_is_higher_pitched_noise_than_ɕ_and_ɧ():
+def test_fricative_noise_is_highest_for_s_then_ɕ_ʂ_and_lowest_for_ɧ():
     centroids = {}
-    for fricative in ("s", "ɕ", "ɧ"):
+    for fricative in ("s", "ɕ", "ʂ", "ɧ"):
         tl = hand_timeline([("x", 1, [(1, [("a", 200), (fricative, 250), ("a", 200)])])])
         x = formant_voice(tl)
         seg = x[int((tl.phones[2].start + 0.05) * SR):int((tl.phones[2].end - 0.05) * SR)].astype(float)
         spectrum = np.abs(np.fft.rfft(seg * np.hanning(len(seg)))) ** 2
         freqs = np.fft.rfftfreq(len(seg), 1 / SR)
         centroids[fricative] = float((freqs * spectrum).sum() / spectrum.sum())
-    assert centroids["s"] > centroids["ɕ"] > centroids["ɧ"]
+    assert centroids["s"] > centroids["ɕ"] > centroids["ʂ"] > centroids["ɧ"]
+    assert centroids["ɧ"] < 2500  # the Swedish sj-sound is a dull, low hiss
 
 
 def test_fricative_is_weaker_than_vowel_and_voiceless_closure_is_near_silent():
