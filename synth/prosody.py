@@ -11,7 +11,8 @@ reading needs:
 - **declination**: within each phrase (a stretch between pauses ``_``) the baseline falls linearly,
   and the phrase ends in a final low (``L%``).
 
-Words without an accent (unstressed function words) carry no peak. The contour is a baseline plus
+Words without an accent (unstressed function words) carry no peak. A timeline with no accents
+at all (from a .pho file, say) gets accent-1 peaks on its heavy syllables. The contour is a baseline plus
 accent targets (offsets in Hz above the baseline) interpolated linearly and smoothed, so it is
 continuous everywhere, including through voiceless stretches and pauses.
 """
@@ -74,6 +75,8 @@ def accent_targets(timeline: Timeline) -> list[tuple[float, float]]:
     phrases = _phrases(timeline)
     targets: list[tuple[float, float]] = []
     accented = [i for i, w in enumerate(timeline.words) if w.accent in (1, 2)]
+    if not accented:
+        return _targets_from_quantity(timeline, phrases)
     # peaks of non-final accented words in a phrase are downstepped
     scale: dict[int, float] = {}
     for start, end in phrases:
@@ -104,6 +107,34 @@ def accent_targets(timeline: Timeline) -> list[tuple[float, float]]:
         targets.append((valley_t, ACCENT_VALLEY_HZ))
         targets.append((second.start + 0.45 * second_dur, k * SECOND_PEAK_HZ))
         targets.append((max(word.end - 0.02, second.start + 0.85 * second_dur), ACCENT_VALLEY_HZ * 0.5))
+    targets.sort(key=lambda t: t[0])
+    return targets
+
+
+def _targets_from_quantity(timeline: Timeline, phrases: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Accent-1 peaks for a timeline that carries no word accents (an MBROLA .pho, a bare TextGrid):
+    in Swedish every stressed syllable is heavy, so each long vowel, and each short vowel followed by
+    a long consonant, gets an early peak and a fall."""
+    from synth import phoneset
+
+    phones = timeline.phones
+    heavy = []
+    for i, p in enumerate(phones):
+        if p.phone == phoneset.PAUSE or not phoneset.is_phone(p.phone) or not phoneset.is_vowel(p.phone):
+            continue
+        after = phones[i + 1].phone if i + 1 < len(phones) else phoneset.PAUSE
+        long_after = after != phoneset.PAUSE and phoneset.is_phone(after) and not phoneset.is_vowel(after) \
+            and phoneset.is_long(after)
+        if phoneset.is_long(p.phone) or long_after:
+            heavy.append(p)
+    targets: list[tuple[float, float]] = []
+    for start, end in phrases:
+        inside = [p for p in heavy if start - 1e-9 <= p.start < end]
+        for rank, p in enumerate(inside):
+            k = DOWNSTEP ** (len(inside) - 1 - rank)
+            dur = max(p.end - p.start, 1e-3)
+            targets.append((p.start + 0.1 * dur, k * ACCENT_PEAK_HZ))
+            targets.append((p.start + 0.8 * dur, ACCENT_VALLEY_HZ))
     targets.sort(key=lambda t: t[0])
     return targets
 

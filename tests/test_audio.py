@@ -306,6 +306,16 @@ def test_close_vowel_has_higher_intrinsic_f0_than_open_vowel():
     assert medians["iː"] - medians["ɑː"] > 5
 
 
+def test_timeline_without_accents_gets_peaks_on_its_heavy_syllables():
+    # as read from an MBROLA .pho: one word, no accents, no stress; two long vowels, one short + long consonant
+    phones = [("m", 80), ("ɑː", 200), ("l", 70), ("a", 90), ("n", 80), ("ɪ", 100), ("nː", 120), ("uː", 220), ("m", 90)]
+    tl = hand_timeline([("x", None, [(0, phones)])])
+    times, f0 = f0_track(formant_voice(tl), SR)
+    voiced = np.isfinite(f0)
+    peaks, _ = find_peaks(f0[voiced], prominence=4.0)
+    assert len(peaks) == 3
+
+
 def test_phrase_declination_lowers_f0_over_the_phrase():
     word = ("mɑːlan", 1, [(1, [("m", 90), ("ɑː", 230)]), (0, [("l", 80), ("a", 110), ("n", 140)])])
     tl = hand_timeline([word] * 4)
