@@ -52,7 +52,7 @@ def formant_voice(timeline: Timeline, *, sample_rate: int = DEFAULT_SAMPLE_RATE)
     _check_timeline(timeline)
     rules = load_formant_rules()
     tracks = control_tracks(timeline, sample_rate, rules)
-    return synthesise(tracks, rules).astype(np.float32)
+    return synthesise(tracks, rules)
 
 
 def read_audio(path: str | os.PathLike) -> tuple[np.ndarray, int]:

@@ -218,15 +218,32 @@ def acoustics(rules: FormantRules, symbol: str) -> PhoneAcoustics:
 # Control tracks
 
 
+@dataclass(frozen=True)
+class Curve:
+    """A piecewise-linear curve through keypoints (``times_s`` ascending, s), held flat outside them."""
+
+    times_s: np.ndarray
+    values: np.ndarray
+    default: float = 0.0
+
+    def at(self, times_s: np.ndarray) -> np.ndarray:
+        """Values [shape=(n,)] at ``times_s`` [shape=(n,)]."""
+        if self.times_s.size == 0:
+            return np.full(np.shape(times_s), self.default, dtype=float)
+        return np.interp(times_s, self.times_s, self.values)
+
+
 @dataclass
 class ControlTracks:
     """Synthesis parameters over time.
 
     Frame-rate tracks (one row per control frame of ``hop`` samples, value at the frame centre):
     ``formants_hz`` and ``bandwidths_hz`` [shape=(n_frames, 4)] F1..F4, ``nasal_zero_hz`` and
-    ``high_voice_db`` (the phone's ``hf`` level) [shape=(n_frames,)], ``parallel_db`` [shape=(n_frames, 6)] A2..A6, AB, ``f0_hz``
-    [shape=(n_frames,)]. Sample-rate tracks [shape=(n_samples,)] in dB (60 full, 0 off):
-    ``voicing_db``, ``aspiration_db``, ``frication_db``.
+    ``high_voice_db`` (the phones' ``hf`` level) [shape=(n_frames,)], ``parallel_db``
+    [shape=(n_frames, 6)] A2..A6, AB, ``f0_hz`` and ``loudness_db`` (the prosodic offset of the
+    voicing level) [shape=(n_frames,)]. Source levels in dB (60 full, 0 off) are :class:`Curve` s
+    evaluated at the sample rate, so bursts keep their sharp edges: ``voicing_db`` (before the
+    loudness offset), ``aspiration_db``, ``frication_db``.
     """
 
     sample_rate: int
@@ -238,14 +255,21 @@ class ControlTracks:
     high_voice_db: np.ndarray
     parallel_db: np.ndarray
     f0_hz: np.ndarray
-    voicing_db: np.ndarray
-    aspiration_db: np.ndarray
-    frication_db: np.ndarray
+    loudness_db: np.ndarray
+    voicing_db: Curve
+    aspiration_db: Curve
+    frication_db: Curve
 
     @property
     def frame_times_s(self) -> np.ndarray:
         n_frames = self.formants_hz.shape[0]
         return (np.arange(n_frames) * self.hop + 0.5 * self.hop) / self.sample_rate
+
+    def voicing_at(self, times_s: np.ndarray) -> np.ndarray:
+        """Voicing level in dB at ``times_s`` with the loudness offset applied where voiced."""
+        level = self.voicing_db.at(times_s)
+        loudness = np.interp(times_s, self.frame_times_s, self.loudness_db)
+        return np.where(level > 0.5, np.maximum(level + loudness, 1.0), level)
 
 
 class _Keys:
@@ -258,6 +282,11 @@ class _Keys:
     def add(self, t: float, v: float) -> None:
         self.times.append(t)
         self.values.append(v)
+
+    def curve(self, default: float) -> Curve:
+        times = np.asarray(self.times, dtype=float)
+        order = np.argsort(times, kind="stable")
+        return Curve(times[order], np.asarray(self.values, dtype=float)[order], default)
 
     def track(self, at: np.ndarray, default: float) -> np.ndarray:
         if not self.times:
@@ -443,7 +472,6 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     hop = max(2, int(round(sample_rate * CONTROL_PERIOD_S)))
     n_frames = max(1, -(-n_samples // hop))
     frame_t = (np.arange(n_frames) * hop + 0.5 * hop) / sample_rate
-    sample_t = np.arange(n_samples) / sample_rate
 
     # gaps between phones (and before the first) are silence, as if they were pauses
     phones: list[TimedPhone] = []
@@ -493,17 +521,14 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     bandwidths = np.stack([keys.bandwidths[k].track(frame_t, schwa.bandwidths_hz[k]) for k in range(4)], axis=1)
     parallel = np.stack([k.track(frame_t, _OFF_DB) for k in keys.parallel], axis=1)
     f0 = f0_contour(timeline, frame_t) + _smooth(keys.intrinsic_f0.track(frame_t, 0.0), 4)
-    loudness_db = np.interp(sample_t, frame_t, intensity_offset_db(timeline, frame_t, f0))
-    voicing_db = keys.voicing.track(sample_t, 0.0)
-    voicing_db = np.where(voicing_db > 0.5, np.maximum(voicing_db + loudness_db, 1.0), voicing_db)
     return ControlTracks(
         sample_rate=sample_rate, hop=hop, n_samples=n_samples,
         formants_hz=_smooth(formants, smooth), bandwidths_hz=_smooth(bandwidths, smooth),
         nasal_zero_hz=_smooth(keys.nasal_zero.track(frame_t, g["FNP"]), smooth),
         high_voice_db=_smooth(keys.high_voice.track(frame_t, 0.0), smooth),
-        parallel_db=_smooth(parallel, 2), f0_hz=f0,
-        voicing_db=voicing_db, aspiration_db=keys.aspiration.track(sample_t, 0.0),
-        frication_db=keys.frication.track(sample_t, 0.0),
+        parallel_db=_smooth(parallel, 2), f0_hz=f0, loudness_db=intensity_offset_db(timeline, frame_t, f0),
+        voicing_db=keys.voicing.curve(0.0), aspiration_db=keys.aspiration.curve(0.0),
+        frication_db=keys.frication.curve(0.0),
     )
 
 
@@ -540,8 +565,17 @@ def peak_normalised(b: np.ndarray, a: np.ndarray, freq_hz: np.ndarray, sample_ra
     return b / np.maximum(gain, 1e-12)[:, None]
 
 
-def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
-                         *, chunk_frames: int = 1024) -> np.ndarray:
+class SectionState:
+    """The carried state of a second-order section: its last two inputs and outputs."""
+
+    __slots__ = ("x1", "x2", "y1", "y2")
+
+    def __init__(self) -> None:
+        self.x1 = self.x2 = self.y1 = self.y2 = 0.0
+
+
+def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int, *,
+                         state: SectionState | None = None, chunk_frames: int = 1024) -> np.ndarray:
     """Filter ``x`` [shape=(n,)] by a second-order section whose coefficients change every ``hop`` samples.
 
     ``b``, ``a`` [shape=(n_frames, 3)] (``a[:, 0] == 1``); frame ``k`` covers samples
@@ -551,16 +585,19 @@ def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
     run in parallel (a loop over the ``hop`` positions inside a frame, each step a vector operation
     over frames), giving each frame's zero-state response and its responses to a unit initial state;
     the true initial states then follow from an associative (log-depth) scan of the frames' affine
-    state maps. ``chunk_frames`` bounds the memory used.
+    state maps. ``state`` (updated in place) carries the filter from one call to the next, so a long
+    signal can be filtered block by block; ``chunk_frames`` bounds the memory used.
     """
+    state = state if state is not None else SectionState()
     n = x.shape[0]
     n_frames = -(-n // hop)
     if b.shape[0] < n_frames:
         raise ValueError("fewer coefficient frames than the signal needs")
     padded = np.zeros(n_frames * hop + 2)
+    padded[0], padded[1] = state.x2, state.x1
     padded[2:n + 2] = x
     out = np.empty(n_frames * hop)
-    state = np.zeros(2)  # (y[-1], y[-2]) before the chunk
+    carry = np.array([state.y1, state.y2])  # (y[-1], y[-2]) before the chunk
     for first in range(0, n_frames, chunk_frames):
         last = min(first + chunk_frames, n_frames)
         m = last - first
@@ -593,7 +630,7 @@ def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
         mat[:, 0, 0], mat[:, 0, 1] = h1[-1], h2[-1]
         mat[:, 1, 0], mat[:, 1, 1] = h1[-2], h2[-2]
         vec = np.stack([zs[-1], zs[-2]], axis=1)
-        vec[0] += mat[0] @ state
+        vec[0] += mat[0] @ carry
         # inclusive scan of affine maps: after it, vec[k] is the state after frame k
         step = 1
         while step < m:
@@ -603,15 +640,24 @@ def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
             vec_new[step:] = np.einsum("kij,kj->ki", mat[step:], vec[:-step]) + vec[step:]
             mat, vec = mat_new, vec_new
             step *= 2
-        initial = np.vstack([state[None, :], vec[:-1]])  # state before each frame
+        initial = np.vstack([carry[None, :], vec[:-1]])  # state before each frame
         y = zs + h1 * initial[:, 0] + h2 * initial[:, 1]
         out[lo:lo + m * hop] = y.T.reshape(-1)
-        state = vec[-1]
-    return out[:n]
+        carry = vec[-1]
+    out = out[:n]
+    if n >= 2:
+        state.x1, state.x2, state.y1, state.y2 = float(x[-1]), float(x[-2]), float(out[-1]), float(out[-2])
+    elif n == 1:
+        state.x1, state.x2, state.y1, state.y2 = float(x[-1]), state.x1, float(out[-1]), state.y1
+    return out
 
 
 # --------------------------------------------------------------------------------------------------
 # Sources and synthesis
+
+BLOCK_FRAMES = 2000
+"""The signal is made in blocks of this many control frames (10 s), filters carrying their state,
+so memory stays bounded however long the timeline is."""
 
 
 def _db_to_amplitude(db: np.ndarray) -> np.ndarray:
@@ -620,104 +666,142 @@ def _db_to_amplitude(db: np.ndarray) -> np.ndarray:
     return np.where(db > 0.5, amp, 0.0)
 
 
-def glottal_source(f0_hz: np.ndarray, sample_rate: int, rng: np.random.Generator):
-    """KLGLOTT88-style glottal flow derivative [shape=(n,)] for F0 ``f0_hz`` [shape=(n,)] per sample.
+class _FixedFilter:
+    """An LTI filter applied block by block with its ``lfilter`` state carried."""
 
-    Also returns the open-phase mask used to modulate breath noise. Flow over the open phase is
-    ``t^2 (1 - t)``; its derivative ends in the sharp closure that excites the vocal tract.
+    def __init__(self, b, a) -> None:
+        self.b, self.a = np.asarray(b, dtype=float), np.asarray(a, dtype=float)
+        self.zi = np.zeros(max(len(self.a), len(self.b)) - 1)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        y, self.zi = lfilter(self.b, self.a, x, zi=self.zi)
+        return y
+
+
+class _GlottalSource:
+    """KLGLOTT88-style glottal flow derivative, made block by block with phase carried.
+
+    Flow over the open phase is ``t^2 (1 - t)``; its derivative ends in the sharp closure that
+    excites the vocal tract. Slow jitter (:data:`JITTER`) perturbs F0, each period gets its own
+    amplitude (:data:`SHIMMER`), and a one-pole low-pass gives the spectral tilt.
     """
-    n = f0_hz.shape[0]
-    # slow jitter: smoothed noise, a few Hz bandwidth
-    wobble = rng.standard_normal(n // 200 + 2)
-    wobble = np.interp(np.arange(n) / 200.0, np.arange(wobble.size), wobble)
-    f0 = f0_hz * (1.0 + JITTER * wobble)
-    phase = np.cumsum(f0) / sample_rate
-    frac = phase - np.floor(phase)
-    t = frac / OPEN_QUOTIENT
-    open_phase = t < 1.0
-    derivative = np.where(open_phase, 2.0 * t - 3.0 * t * t, 0.0) * (27.0 / 4.0)
-    # shimmer: each glottal period gets its own small random amplitude
-    period = np.floor(phase).astype(np.int64)
-    shimmer = 1.0 + SHIMMER * rng.standard_normal(int(period[-1]) + 1 if n else 1)
-    derivative = derivative * shimmer[period]
-    derivative = lfilter([1.0 - TILT_POLE], [1.0, -TILT_POLE], derivative)
-    return derivative, open_phase
+
+    def __init__(self, n_samples: int, max_f0_hz: float, sample_rate: int, rng: np.random.Generator) -> None:
+        self.sample_rate = sample_rate
+        self.wobble = rng.standard_normal(n_samples // 200 + 2)  # one value per 200 samples
+        self.shimmer = 1.0 + SHIMMER * rng.standard_normal(
+            int(max_f0_hz * (1.0 + 10 * JITTER) * n_samples / sample_rate) + 2)
+        self.phase = 0.0
+        self.tilt = _FixedFilter([1.0 - TILT_POLE], [1.0, -TILT_POLE])
+
+    def __call__(self, f0_hz: np.ndarray, first_sample: int) -> tuple[np.ndarray, np.ndarray]:
+        """(flow derivative, open-phase mask) [shape=(n,)] for per-sample F0 from ``first_sample`` on."""
+        index = np.arange(first_sample, first_sample + f0_hz.shape[0]) / 200.0
+        wobble = np.interp(index, np.arange(self.wobble.size), self.wobble)
+        phase = self.phase + np.cumsum(f0_hz * (1.0 + JITTER * wobble)) / self.sample_rate
+        if phase.size:
+            self.phase = float(phase[-1])
+        frac = phase - np.floor(phase)
+        t = frac / OPEN_QUOTIENT
+        open_phase = t < 1.0
+        derivative = np.where(open_phase, 2.0 * t - 3.0 * t * t, 0.0) * (27.0 / 4.0)
+        period = np.minimum(np.floor(phase).astype(np.int64), self.shimmer.size - 1)
+        return self.tilt(derivative * self.shimmer[period]), open_phase
 
 
-def synthesise(tracks: ControlTracks, rules: FormantRules | None = None, *, seed: int = SEED) -> np.ndarray:
-    """Waveform [shape=(n_samples,)] float64 in [-1, 1] from control tracks (see module docstring)."""
+def synthesise(tracks: ControlTracks, rules: FormantRules | None = None, *, seed: int = SEED,
+               block_frames: int = BLOCK_FRAMES) -> np.ndarray:
+    """Waveform [shape=(n_samples,)] float32 with peak :data:`OUTPUT_PEAK`, from control tracks.
+
+    Made in blocks of ``block_frames`` control frames; every filter and the glottal phase carry
+    their state from block to block, and each noise stream is drawn in order, so the result does
+    not depend on the block size (tested) and memory is bounded.
+    """
     rules = rules or load_formant_rules()
     g = rules.settings
     sr, hop, n = tracks.sample_rate, tracks.hop, tracks.n_samples
     if n == 0:
-        return np.zeros(0)
-    rng = np.random.default_rng(seed)
+        return np.zeros(0, dtype=np.float32)
+    seeds = np.random.SeedSequence(seed).spawn(3)
+    glottis = _GlottalSource(n, float(np.max(tracks.f0_hz)), sr, np.random.default_rng(seeds[0]))
+    aspiration_noise = np.random.default_rng(seeds[1])
+    frication_noise = np.random.default_rng(seeds[2])
     nyquist_cap = 0.45 * sr
     frame_t = tracks.frame_times_s
-    sample_t = np.arange(n) / sr
-
-    f0 = np.interp(sample_t, frame_t, tracks.f0_hz)
-    voice, open_phase = glottal_source(f0, sr, rng)
-    noise = rng.standard_normal((2, n))
-    # aspiration is turbulence at the glottis: spectrally tilted upwards (+6 dB/octave)
-    hiss = np.diff(noise[0], prepend=0.0)
-    voicing = _db_to_amplitude(tracks.voicing_db)
-    aspiration = _db_to_amplitude(tracks.aspiration_db)
-    frication = _db_to_amplitude(tracks.frication_db)
-    # breathy component of voicing, stronger while the glottis is open
-    breath = 0.02 * voicing * np.where(open_phase, 1.0, 0.3)
-    excitation = voicing * voice + (aspiration + breath) * hiss
-
-    # cascade: nasal zero, nasal pole, F1..F4 (time-varying), then the fixed F5..F7
     n_frames = tracks.formants_hz.shape[0]
     ones = np.ones(n_frames)
-    fnp = np.minimum(g["FNP"] * ones, nyquist_cap)
-    zero = np.minimum(tracks.nasal_zero_hz, nyquist_cap)
-    y = excitation
-    y = time_varying_section(y, *antiresonator_coefficients(zero, g["BNZ"] * ones, sr), hop)
-    y = time_varying_section(y, *resonator_coefficients(fnp, g["BNP"] * ones, sr), hop)
     formants = np.minimum(tracks.formants_hz, nyquist_cap)
-    for k in range(4):
-        y = time_varying_section(y, *resonator_coefficients(formants[:, k], tracks.bandwidths_hz[:, k], sr), hop)
-    # fixed higher poles: F5 and the resonances above it that a wide-band voice needs
+
+    # cascade: nasal zero, nasal pole, F1..F4 (time-varying); then the fixed F5..F7 and the lips
+    cascade_sections = [antiresonator_coefficients(np.minimum(tracks.nasal_zero_hz, nyquist_cap), g["BNZ"] * ones, sr),
+                        resonator_coefficients(np.minimum(g["FNP"] * ones, nyquist_cap), g["BNP"] * ones, sr)]
+    cascade_sections += [resonator_coefficients(formants[:, k], tracks.bandwidths_hz[:, k], sr) for k in range(4)]
+    cascade_states = [SectionState() for _ in cascade_sections]
+    fixed_cascade = []
     for fname, bname in (("F5", "B5"), ("F6", "B6"), ("F7", "B7")):
-        freq = g[fname]
-        if freq >= nyquist_cap:
-            continue
-        b_hi, a_hi = resonator_coefficients(np.array([freq]), np.array([g[bname]]), sr)
-        y = lfilter(b_hi[0], a_hi[0], y)
+        if g[fname] < nyquist_cap:
+            b_hi, a_hi = resonator_coefficients(np.array([g[fname]]), np.array([g[bname]]), sr)
+            fixed_cascade.append(_FixedFilter(b_hi[0], a_hi[0]))
     # lip radiation beyond the glottal derivative: a gentle +6 dB/octave tilt above about 1 kHz
-    cascade = lfilter([1.0, -0.5], [1.0], y)
+    fixed_cascade.append(_FixedFilter([1.0, -0.5], [1.0]))
 
-    # parallel frication branch: F2..F4 tracking, two fixed noise resonators, bypass
-    source = frication * noise[1]
-    # voiced fricatives: frication modulated by the glottal cycle
-    source = source * np.where((voicing > 0.05) & ~open_phase, 0.5, 1.0)
-    gains = np.power(10.0, tracks.parallel_db / 20.0)
-    gains = np.where(tracks.parallel_db > _OFF_DB + 1, gains, 0.0)
-    sample_gain = [np.interp(sample_t, frame_t, gains[:, k]) for k in range(gains.shape[1])]
-    parallel = np.zeros(n)
-    for k in range(3):  # A2..A4 on F2..F4
-        if not np.any(sample_gain[k] * frication):
-            continue
-        b, a = resonator_coefficients(formants[:, k + 1], np.maximum(tracks.bandwidths_hz[:, k + 1], 150.0), sr)
-        b = peak_normalised(b, a, formants[:, k + 1], sr)
-        parallel += sample_gain[k] * time_varying_section(source, b, a, hop)
-    # the fixed resonators N5, N6 take frication (A5, A6) and, at the fixed levels HV5, HV6, the
-    # voicing source: the high-frequency energy of voiced sounds that the cascade's poles roll off
-    voiced = voicing * voice * np.interp(sample_t, frame_t, np.power(10.0, tracks.high_voice_db / 20.0))
+    # parallel branch: F2..F4 tracking (A2..A4), fixed N5, N6 (A5, A6 and the voice's HV5, HV6), bypass
+    gains = np.where(tracks.parallel_db > _OFF_DB + 1, np.power(10.0, tracks.parallel_db / 20.0), 0.0)
+    parallel_sections = []
+    for k in range(3):
+        bw = np.maximum(tracks.bandwidths_hz[:, k + 1], 150.0)
+        b, a = resonator_coefficients(formants[:, k + 1], bw, sr)
+        parallel_sections.append((peak_normalised(b, a, formants[:, k + 1], sr), a))
+    parallel_states = [SectionState() for _ in parallel_sections]
+    noise_resonators = []
     for k, (fname, bname, hv) in ((3, ("N5", "NB5", "HV5")), (4, ("N6", "NB6", "HV6"))):
-        if g[fname] >= nyquist_cap:
-            continue
-        freq = np.array([g[fname]])
-        b, a = resonator_coefficients(freq, np.array([g[bname]]), sr)
-        b = peak_normalised(b, a, freq, sr)
-        parallel += lfilter(b[0], a[0], sample_gain[k] * source + 10.0 ** (g[hv] / 20.0) * voiced)
-    parallel += sample_gain[5] * source * 0.5
+        if g[fname] < nyquist_cap:
+            freq = np.array([g[fname]])
+            b, a = resonator_coefficients(freq, np.array([g[bname]]), sr)
+            noise_resonators.append((k, 10.0 ** (g[hv] / 20.0), _FixedFilter(peak_normalised(b, a, freq, sr)[0], a[0])))
+    high_voice = np.power(10.0, tracks.high_voice_db / 20.0)
+    dc_blocker = _FixedFilter([1.0, -1.0], [1.0, -0.995])
 
-    out = cascade * 0.5 + parallel * 1.4
-    out = lfilter([1.0, -1.0], [1.0, -0.995], out)  # remove DC
-    peak = float(np.max(np.abs(out))) if n else 0.0
+    out = np.empty(n, dtype=np.float32)
+    previous_noise = 0.0
+    for first_frame in range(0, n_frames, block_frames):
+        frames = slice(first_frame, min(first_frame + block_frames, n_frames))
+        lo, hi = first_frame * hop, min((first_frame + block_frames) * hop, n)
+        if lo >= hi:
+            break
+        t = np.arange(lo, hi) / sr
+        voice, open_phase = glottis(np.interp(t, frame_t, tracks.f0_hz), lo)
+        voicing = _db_to_amplitude(tracks.voicing_at(t))
+        aspiration = _db_to_amplitude(tracks.aspiration_db.at(t))
+        frication = _db_to_amplitude(tracks.frication_db.at(t))
+        # aspiration is turbulence at the glottis: spectrally tilted upwards (+6 dB/octave)
+        noise = aspiration_noise.standard_normal(hi - lo)
+        hiss = np.diff(noise, prepend=previous_noise)
+        previous_noise = float(noise[-1])
+        # breathy component of voicing, stronger while the glottis is open
+        breath = 0.02 * voicing * np.where(open_phase, 1.0, 0.3)
+        y = voicing * voice + (aspiration + breath) * hiss
+        for (b, a), state in zip(cascade_sections, cascade_states):
+            y = time_varying_section(y, b[frames], a[frames], hop, state=state)
+        for fixed in fixed_cascade:
+            y = fixed(y)
+
+        # frication, modulated by the glottal cycle in voiced fricatives
+        source = frication * frication_noise.standard_normal(hi - lo)
+        source *= np.where((voicing > 0.05) & ~open_phase, 0.5, 1.0)
+        gain = [np.interp(t, frame_t, gains[:, k]) for k in range(gains.shape[1])]
+        parallel = gain[5] * source * 0.5
+        silent = not np.any(source)
+        for k, ((b, a), state) in enumerate(zip(parallel_sections, parallel_states)):
+            if silent and max(abs(state.x1), abs(state.x2), abs(state.y1), abs(state.y2)) < 1e-12:
+                continue  # no frication in this block and nothing ringing: the section stays at rest
+            parallel += gain[k] * time_varying_section(source, b[frames], a[frames], hop, state=state)
+        voiced = voicing * voice * np.interp(t, frame_t, high_voice)
+        for k, level, resonator in noise_resonators:
+            parallel += resonator(gain[k] * source + level * voiced)
+        out[lo:hi] = dc_blocker(y * 0.5 + parallel * 1.4)
+
+    peak = float(np.max(np.abs(out)))
     if peak > 0:
-        out *= OUTPUT_PEAK / peak
+        out *= np.float32(OUTPUT_PEAK / peak)
     return out

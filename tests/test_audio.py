@@ -14,8 +14,8 @@ from scipy.signal import find_peaks, lfilter, resample_poly
 from synth import phoneset
 from synth.audio import formant_voice, read_audio, write_audio
 from synth.errors import IntraoralError
-from synth.formant import (antiresonator_coefficients, control_tracks, load_formant_rules,
-                           parse_formant_rules, resonator_coefficients, time_varying_section)
+from synth.formant import (SectionState, antiresonator_coefficients, control_tracks, load_formant_rules,
+                           parse_formant_rules, resonator_coefficients, synthesise, time_varying_section)
 from synth.prosody import f0_contour
 from synth.types import TimedPhone, TimedSyllable, TimedWord, Timeline
 
@@ -406,6 +406,28 @@ def test_vectorised_time_varying_filter_equals_frame_by_frame_recursion(kind):
     fast = time_varying_section(x, b, a, hop, chunk_frames=64)
     slow = _frame_by_frame_reference(x, b, a, hop)
     assert np.max(np.abs(fast - slow)) < 1e-9 * np.max(np.abs(slow))
+
+
+def test_time_varying_filter_carries_its_state_across_calls():
+    rng = np.random.default_rng(4)
+    hop = 110
+    x = rng.standard_normal(hop * 40)
+    freq = np.linspace(500, 2500, 40)
+    b, a = resonator_coefficients(freq, np.full(40, 80.0), SR)
+    whole = time_varying_section(x, b, a, hop)
+    state = SectionState()
+    parts = [time_varying_section(x[lo * hop:hi * hop], b[lo:hi], a[lo:hi], hop, state=state)
+             for lo, hi in ((0, 7), (7, 8), (8, 40))]
+    assert np.allclose(np.concatenate(parts), whole, rtol=0, atol=1e-9 * np.max(np.abs(whole)))
+
+
+def test_signal_does_not_depend_on_the_block_size():
+    tl = hand_timeline([("x", 2, [(1, [("s", 120), ("a", 150), ("t", 100)]), (2, [("m", 80), ("iː", 200), ("ɕ", 150)])])])
+    tracks = control_tracks(tl, SR)
+    default = synthesise(tracks)
+    small_blocks = synthesise(tracks, block_frames=7)
+    assert default.dtype == np.float32 and small_blocks.shape == default.shape
+    assert np.max(np.abs(default - small_blocks)) < 1e-5
 
 
 def test_formant_tracks_move_smoothly_between_phones():
