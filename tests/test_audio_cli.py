@@ -68,6 +68,21 @@ def test_audio_from_a_timing_file_is_deterministic(tmp_path):
     assert first.read_bytes() == second.read_bytes()
 
 
+@pytest.mark.parametrize("suffix", [".TextGrid", ".pho"])
+def test_audio_from_a_textgrid_or_pho_lasts_as_long_as_its_timing(tmp_path, suffix):
+    from synth.formats import read_timeline, write_timeline
+
+    timeline = _timeline_json(tmp_path / "malan.json")
+    timing = tmp_path / f"malan{suffix}"
+    write_timeline(timeline, timing)
+    out = tmp_path / "out.wav"
+    result = run_cli("audio", "--timing", str(timing), "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    samples, rate = read_audio(out)
+    assert len(samples) == round(read_timeline(timing).duration_s * rate)
+    assert np.max(np.abs(samples)) > 0.3
+
+
 def test_espeak_voice_writes_its_own_audio(tmp_path):
     out, resampled = tmp_path / "espeak.wav", tmp_path / "espeak16k.flac"
     result = run_cli("audio", TEXT, "--voice", "espeak", "-o", str(out))
