@@ -61,8 +61,12 @@ def _phrases(timeline: Timeline) -> list[tuple[float, float]]:
     return spans
 
 
-def _word_syllables(timeline: Timeline, word_index: int) -> list:
-    return sorted((s for s in timeline.syllables if s.word == word_index), key=lambda s: s.start)
+def _syllables_by_word(timeline: Timeline) -> dict[int, list]:
+    """Each word's syllables in time order."""
+    grouped: dict[int, list] = {}
+    for syllable in timeline.syllables:
+        grouped.setdefault(syllable.word, []).append(syllable)
+    return {word: sorted(items, key=lambda s: s.start) for word, items in grouped.items()}
 
 
 def accent_targets(timeline: Timeline) -> list[tuple[float, float]]:
@@ -79,13 +83,15 @@ def accent_targets(timeline: Timeline) -> list[tuple[float, float]]:
         return _targets_from_quantity(timeline, phrases)
     # peaks of non-final accented words in a phrase are downstepped
     scale: dict[int, float] = {}
+    word_starts = np.array([timeline.words[i].start for i in accented])
     for start, end in phrases:
-        inside = [i for i in accented if start - 1e-9 <= timeline.words[i].start < end]
+        inside = [accented[j] for j in np.flatnonzero((word_starts >= start - 1e-9) & (word_starts < end))]
         for rank, i in enumerate(inside):
             scale[i] = 1.0 if rank == len(inside) - 1 else DOWNSTEP ** (len(inside) - 1 - rank)
+    by_word = _syllables_by_word(timeline)
     for i in accented:
         word = timeline.words[i]
-        syllables = _word_syllables(timeline, i)
+        syllables = by_word.get(i, [])
         if not syllables:
             continue
         stressed_at = next((k for k, s in enumerate(syllables) if s.stress == 1),
