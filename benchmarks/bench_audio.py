@@ -10,6 +10,7 @@ computing). Target (issue 5): at least 20x faster than real time on a 2-core mac
 from __future__ import annotations
 
 import argparse
+import resource
 import sys
 import time
 from pathlib import Path
@@ -52,6 +53,8 @@ def main() -> int:
     print(f"synthesis:      {best_synth * 1000:8.1f} ms")
     print(f"formant_voice:  {best_total * 1000:8.1f} ms (best of {args.repeat})")
     print(f"real-time factor: {duration / best_total:.1f}x faster than real time (target >= 20x)")
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(f"peak memory of this process (front end, timing, voice): {peak_mb:.0f} MB")
     return 0
 
 
