@@ -147,3 +147,12 @@ def test_syntax_error_in_a_rules_folder_names_file_line_and_column(tmp_path):
     column = lines[number - 1].index("AF=loud") + 1
     assert f"formants.rules:{number}:{column}: expected a number for AF" in result.stderr
     assert not out.exists()
+
+
+def test_text_from_stdin_and_from_a_file_give_the_same_audio(tmp_path):
+    (tmp_path / "text.txt").write_text("Hej på dig", encoding="utf-8")
+    outs = [tmp_path / "arg.wav", tmp_path / "stdin.wav", tmp_path / "file.wav"]
+    assert run_cli("audio", "Hej på dig", "-o", str(outs[0])).returncode == 0
+    assert run_cli("audio", "-", "-o", str(outs[1]), input="Hej på dig").returncode == 0
+    assert run_cli("audio", "--text-file", str(tmp_path / "text.txt"), "-o", str(outs[2])).returncode == 0
+    assert outs[0].read_bytes() == outs[1].read_bytes() == outs[2].read_bytes()
