@@ -27,13 +27,14 @@ import numpy as np
 from synth.errors import IntraoralError
 
 from .gl import create_context
-from .meshes import MidsagittalSection, SurfaceBuffers, disc
+from .meshes import MidsagittalSection, SurfaceBuffers, disc, profile_band
 
 VIEWS: tuple[str, ...] = ("sagittal", "three-quarter", "palate")
 MAX_SIZE = 4096
 """Largest width or height in pixels."""
 SHADER_DIR = Path(__file__).resolve().parent / "shaders"
 GL_CLIP_DISTANCE0 = 0x3000
+
 
 DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
 """A dark slate: translucent tissue and lit electrodes read well against it."""
@@ -44,6 +45,7 @@ TONGUE_SECTION = (0.66, 0.22, 0.26)
 PALATE_RGBA = (0.93, 0.64, 0.64, 0.26)
 TEETH_RGBA = (0.90, 0.87, 0.78, 0.62)
 JAW_RGBA = (0.82, 0.76, 0.68, 0.12)
+PALATE_SECTION = (0.90, 0.72, 0.68)
 ELECTRODE_OFF = (0.42, 0.44, 0.48)
 ELECTRODE_ON = (1.00, 0.72, 0.10)
 
@@ -74,20 +76,30 @@ class ViewSpec:
     show_electrodes: bool = False
     tongue_ghost: bool = False
     """Translucent tongue (the palate view shows the palate and electrodes through it)."""
+    frame_jaw: bool = True
+    """Keep the whole jaw (rest and open) in the picture; off, the camera frames tongue and palate."""
     frame_palate_only: bool = False
     """Fit the camera to the palate and upper teeth alone (the palate view), not the whole mouth."""
     section: bool = False
     """Fill the tongue's cut face in the midsagittal plane (the sagittal view)."""
+    translucent_cull: tuple[str, ...] = ("front", "back")
+    """Faces culled in each pass over a translucent mesh: ("front", "back") draws the back faces
+    then the front ones; one pass draws one side only, which halves the blending work on llvmpipe
+    and, seen from this view, reads more clearly."""
+    opaque_cull: str | None = None
+    """Faces culled on the opaque palate of the palate view (``None``: both sides drawn)."""
+    ghost_cull: str | None = None
+    """Faces culled on the translucent tongue of the palate view."""
 
 
 VIEW_SPECS: dict[str, ViewSpec] = {
     "sagittal": ViewSpec(toward_eye=(0.0, -1.0, 0.0), up=(0.0, 0.0, 1.0), fov_y_deg=16.0,
-                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True),
+                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True, translucent_cull=("back",)),
     "three-quarter": ViewSpec(toward_eye=(-0.50, -1.00, 0.80), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
-                              clip_plane=None),
+                              clip_plane=None, translucent_cull=("front",), frame_jaw=False),
     "palate": ViewSpec(toward_eye=(0.0, 0.0, -1.0), up=(-1.0, 0.0, 0.0), fov_y_deg=20.0,
                        clip_plane=None, show_jaw=False, show_electrodes=True, tongue_ghost=True,
-                       frame_palate_only=True),
+                       frame_palate_only=True, opaque_cull="front"),
 }
 
 
@@ -168,16 +180,17 @@ def parameter_ranges(model) -> np.ndarray:
     return ranges
 
 
-def framing_points(model) -> np.ndarray:
+def framing_points(model, *, jaw: bool = True) -> np.ndarray:
     """Points the fixed camera must keep in view [shape=(n, 3)] mm: the palate, the jaw at rest
     and at the ends of JH's range, and the tongue at rest and at each parameter's extremes (one at
     a time, ranges from the model's parameter table)."""
     ranges = parameter_ranges(model)
     rest = np.asarray(model.rest_vertices, dtype=np.float64)
-    jaw = np.asarray(model.jaw_vertices, dtype=np.float64)
-    parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64), jaw]
-    rotations, translations = model.jaw_transform(ranges[0].copy())
-    parts += [jaw @ np.asarray(R).T + np.asarray(t) for R, t in zip(rotations, translations)]
+    jaw_rest, jaw_in_view = np.asarray(model.jaw_vertices, dtype=np.float64), jaw
+    parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64)]
+    if jaw_in_view:
+        rotations, translations = model.jaw_transform(ranges[0].copy())
+        parts += [jaw_rest] + [jaw_rest @ np.asarray(R).T + np.asarray(t) for R, t in zip(rotations, translations)]
     weights = getattr(model, "weights", None)
     directions = getattr(model, "directions", None)
     if weights is not None and directions is not None:
@@ -322,7 +335,8 @@ class Renderer:
                 color_attachments=[ctx.renderbuffer(size, components=4)],
                 depth_attachment=ctx.depth_renderbuffer(size))
 
-        points = np.asarray(model.palate_vertices) if self.spec.frame_palate_only else framing_points(model)
+        points = (np.asarray(model.palate_vertices) if self.spec.frame_palate_only
+                  else framing_points(model, jaw=self.spec.frame_jaw))
         self.camera = fit_camera(points, self.spec, self.width / self.height)
         self._surface = load_program(ctx, "surface")
         ctx.enable_direct(GL_CLIP_DISTANCE0)
@@ -339,6 +353,7 @@ class Renderer:
             self._section_mesh = SurfaceBuffers(ctx, self._surface, self._section.points(model.rest_vertices),
                                                 self._section.faces, colours, dynamic=True,
                                                 fixed_normal=(0.0, -1.0, 0.0))
+        self._bands = self._section_bands() if self.spec.section else []
         self._setup_uniforms()
         self._electrodes = self._electrode_buffers() if self.spec.show_electrodes else None
 
@@ -355,6 +370,31 @@ class Renderer:
         plane = self.spec.clip_plane or (0.0, 0.0, 0.0, 1.0)
         prog["u_clip_plane"].value = tuple(float(c) for c in plane)
         prog["u_section_colour"].value = TONGUE_SECTION
+
+    def _section_bands(self) -> list:
+        """The hard palate's cut face for the sagittal view: a band of bone and mucosa above the
+        midline of the model's palate height field, behind the incisors (when the model has
+        ``palate_grid_x/y/z``). Returns (mesh, follows_jaw) pairs."""
+        model = self.model
+        try:
+            gx, gy, gz = (np.asarray(getattr(model, f"palate_grid_{axis}"), dtype=np.float64) for axis in "xyz")
+        except AttributeError:
+            return []
+        if gz.shape != (len(gx), len(gy)):
+            return []
+        profile = gz[:, int(np.argmin(np.abs(gy)))]
+        above = np.nonzero(profile > 1.5)[0]  # where the palate has risen above the incisor edge
+        if len(above) == 0:
+            return []
+        band = profile_band(gx, gy, gz, upward=True, thickness_mm=4.0,
+                            x_range=(float(gx[max(above[0] - 1, 0)]), float(gx.max())))
+        if band is None:
+            return []
+        vertices, faces, depth = band
+        shade = 1.0 - 0.12 * depth[:, None]  # the mucosa side a little lighter than the bone side
+        rgba = np.concatenate([np.asarray(PALATE_SECTION)[None] * shade, np.ones((len(depth), 1))], axis=1)
+        return [(SurfaceBuffers(self.ctx, self._surface, vertices, faces, rgba, fixed_normal=(0.0, -1.0, 0.0)),
+                 False)]
 
     def _flipped_view_projection(self) -> np.ndarray:
         """The camera's view-projection with the picture upside down (rows read top first); the
@@ -414,7 +454,7 @@ class Renderer:
         """Back faces first, then front faces, blended without writing depth."""
         mgl, ctx = self._moderngl, self.ctx
         ctx.enable(mgl.CULL_FACE)
-        for face in ("front", "back"):  # culling front faces draws the back ones first
+        for face in self.spec.translucent_cull:  # culling front faces draws the back ones first
             ctx.cull_face = face
             self._draw_surface(mesh, model_matrix, alpha=alpha, rim=rim, specular=0.25, shininess=40.0,
                                section=False)
@@ -452,13 +492,21 @@ class Renderer:
         if spec.tongue_ghost:
             # Palate view: opaque palate and teeth, translucent tongue, electrodes on top.
             opaque = 1.0 / min(PALATE_RGBA[3], TEETH_RGBA[3])  # scales every vertex's opacity to >= 1
+            if spec.opaque_cull:
+                ctx.enable(mgl.CULL_FACE)
+                ctx.cull_face = spec.opaque_cull
             self._draw_surface(self._palate, identity, alpha=opaque, rim=0.0, specular=0.15,
                                shininess=30.0, section=False)
+            ctx.disable(mgl.CULL_FACE)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
+            if spec.ghost_cull:
+                ctx.enable(mgl.CULL_FACE)
+                ctx.cull_face = spec.ghost_cull
             self._draw_surface(self._tongue, identity, alpha=0.38, rim=0.5, specular=0.2, shininess=24.0,
                                section=False)
+            ctx.disable(mgl.CULL_FACE)
             self._set_depth_write(True)
             ctx.disable(mgl.BLEND)
             if self._electrodes is not None:
@@ -474,6 +522,9 @@ class Renderer:
             if self._section is not None:
                 self._section_mesh.update(self._section.points(vertices))
                 self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
+                                   shininess=8.0, section=False)
+            for band, follows_jaw in self._bands:
+                self._draw_surface(band, jaw if follows_jaw else identity, alpha=1.0, rim=0.0, specular=0.0,
                                    shininess=8.0, section=False)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA

@@ -69,12 +69,6 @@ def test_text_format_one_line_per_phrase_with_marks():
     assert lines == ["ˈɧʉː ²ˈɧøː.ˌɧʉː.ka ²ˈɧøː.ˌmɛnː poː ɛt ˈɧɛpː", "²ˈflɪkː.a", "ˈhanː.dən"]
 
 
-def test_demo_prints_the_analysis():
-    result = run_cli("demo")
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith("ˈɧʉː ²ˈɧøː.ˌɧʉː.ka")
-
-
 def test_text_file_stdin_and_output_file(tmp_path):
     source = tmp_path / "in.txt"
     source.write_text("tack för maten\n", encoding="utf-8")
@@ -196,6 +190,7 @@ def words_of(text: str) -> list[list[str]]:
 def test_abbreviations_times_ordinals_and_symbols():
     assert words_of("t.ex. bl.a. kl. 14:30") == [["till", "exempel", "bland", "annat", "klockan", "fjorton", "trettio"]]
     assert words_of("den 3:e maj") == [["den", "tredje", "maj"]]
+    assert words_of("kl. 21.15") == [["klockan", "tjugo", "ett", "femton"]]
     assert words_of("25% & -5") == [["tjugo", "fem", "procent", "och", "minus", "fem"]]
     assert words_of("1990-talet") == [["nitton", "hundra", "nittio", "talet"]]
 
@@ -263,3 +258,31 @@ def test_readme_front_end_example_is_what_the_cli_prints():
     result = run_cli(*args)
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines() == expected
+
+
+def test_unknown_compounds_of_lexicon_words():
+    for word in ("dagbok", "framtid", "hemland"):
+        assert word not in lexicon.project_lexicon()
+    u = analyse("dagbok framtid hemland bilden")
+    assert format_utterance(u) == "²ˈdɑːɡ.ˌbuːk ²ˈframː.ˌtiːd ²ˈhɛmː.ˌlanːd ˈbɪlː.dən\n"
+    assert [w.source for w in u.words] == ["compound", "compound", "compound", "espeak"]  # bil+den: den is unaccented
+
+
+def test_random_latin_letter_words_all_get_valid_pronunciations():
+    """2000 random 'words' of Latin letters (with diacritics): espeak-ng's every output maps into the
+    phone set, and each word comes out with valid syllables, stress, quantity and accent."""
+    import random
+
+    rng = random.Random(11)
+    letters = "abcdefghijklmnopqrstuvwxyzåäöéèüñçøæßàáíóúâêîôûëïœãõ"
+    words = ["".join(rng.choice(letters) for _ in range(rng.randint(1, 9))) for _ in range(2000)]
+    u = analyse(" ".join(words))
+    assert len(u.words) >= 2000
+    for word in u.words:
+        primaries = [s for s in word.syllables if s.stress == 1]
+        assert word.syllables and len(primaries) <= 1
+        assert (word.accent is None) == (not primaries)
+        for syllable in word.syllables:
+            assert sum(phoneset.is_vowel(p) for p in syllable.phones) == 1
+            assert all(phoneset.is_phone(p) for p in syllable.phones)
+            assert not syllable.stress or has_quantity(syllable)

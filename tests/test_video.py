@@ -293,6 +293,15 @@ def test_cli_render_missing_egl(tmp_path, trajectory_csv):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_cli_still_missing_egl(tmp_path, trajectory_csv):
+    out = tmp_path / "x.png"
+    env = dict(os.environ, PYTHONPATH=str(REPO), INTRAORAL_EGL_LIBRARY="/nonexistent/libEGL.so.1")
+    result = subprocess.run([sys.executable, "-m", "cli", "still", "--trajectories", str(trajectory_csv), "--at",
+                             "0.1", "-o", str(out)], capture_output=True, text=True, env=env, timeout=300)
+    one_line_error(result, "EGL", "libegl1")
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("view", ["sagittal", "three-quarter", "palate"])
 def test_cli_still_from_trajectories(tmp_path, trajectory_csv, view):
     _needs_pipeline()
@@ -327,3 +336,14 @@ def test_cli_still_bad_input(tmp_path, trajectory_csv):
     one_line_error(run_cli("still", "--trajectories", str(trajectory_csv), "--at", "0.1", "-o",
                            str(tmp_path / "none" / "x.png")), "does not exist")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_outputs_get_the_usual_file_permissions(tmp_path):
+    umask = os.umask(0o022)
+    try:
+        write_video(tmp_path / "a.mp4", gradient_frames(4), fps=50, encoder="thread")
+        write_png(tmp_path / "a.png", np.zeros((4, 4, 3), np.uint8))
+    finally:
+        os.umask(umask)
+    for name in ("a.mp4", "a.png"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
