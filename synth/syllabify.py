@@ -206,14 +206,32 @@ def repair_rules() -> dict[str, dict[tuple[str, ...], tuple[str, ...]]]:
 
 
 @lru_cache(maxsize=1)
-def final_stress_endings() -> tuple[str, ...]:
-    """The loanword endings of ``rules/stress.txt`` that take final stress."""
-    endings = []
+def stress_endings() -> dict[str, tuple[str, ...]]:
+    """The sections of ``rules/stress.txt``: ``final-stress`` and ``short-suffixes`` endings."""
+    sections: dict[str, list[str]] = {}
+    current = None
     for number, line in _rule_lines("stress.txt"):
-        if not line.isalpha() or line != line.lower():
-            raise IntraoralError(f"{rule_file('stress.txt')}:{number}:1: expected a lower-case ending")
-        endings.append(line)
-    return tuple(endings)
+        if line.startswith("[") and line.endswith("]"):
+            current = sections.setdefault(line[1:-1], [])
+        elif current is None or not line.isalpha() or line != line.lower():
+            raise IntraoralError(f"{rule_file('stress.txt')}:{number}:1: expected '[section]' or a lower-case ending")
+        else:
+            current.append(line)
+    return {name: tuple(endings) for name, endings in sections.items()}
+
+
+def _ends_in_short_suffix(word: str) -> bool:
+    """True when the longest ending of ``word`` listed in ``rules/stress.txt`` is a short suffix
+    (stigit: -it) rather than a long compound part (korthet: -het)."""
+    endings = stress_endings()
+    short = max((e for e in endings["short-suffixes"] if word.endswith(e)), key=len, default="")
+    long = max((e for e in endings["long-suffixes"] if word.endswith(e)), key=len, default="")
+    return len(short) > len(long)
+
+
+def final_stress_endings() -> tuple[str, ...]:
+    """Loanword endings that take final stress (``[final-stress]`` of ``rules/stress.txt``)."""
+    return stress_endings()["final-stress"]
 
 
 @dataclass(frozen=True)
@@ -573,15 +591,18 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
     schwa = rules["stressed-schwa"]
     shorten = rules["shorten"]
     last = syllables[-1]
-    if last.stress == 2 and is_vowel(last.phones[-1]) and len(syllables) - 1 >= stresses_primary(syllables) + 2:
-        last.stress = 0  # espeak-ng's rhythmic secondary stress on an open last syllable (människa)
+    if last.stress == 2 and len(syllables) - 1 >= stresses_primary(syllables) + 2:
+        v = vowel_index(last)
+        if v == len(last.phones) - 1:
+            last.stress = 0  # espeak-ng's rhythmic secondary stress on an open last syllable (människa)
+    short_suffix = _ends_in_short_suffix(word)
     for syllable in syllables:
         v = vowel_index(syllable)
         if syllable.stress and (syllable.phones[v],) in schwa:
             syllable.phones[v] = schwa[(syllable.phones[v],)][0]
         elif not syllable.stress and is_long(syllable.phones[v]):
             coda = syllable.phones[v + 1:]
-            if coda and coda != ["r"]:
+            if coda and coda != ["r"] and not (short_suffix and syllable is last):
                 syllable.stress = 2  # a closed long syllable keeps its length: a compound part (-het, -lek)
             else:
                 syllable.phones[v] = shorten[(syllable.phones[v],)][0]

@@ -286,3 +286,18 @@ def test_random_latin_letter_words_all_get_valid_pronunciations():
             assert sum(phoneset.is_vowel(p) for p in syllable.phones) == 1
             assert all(phoneset.is_phone(p) for p in syllable.phones)
             assert not syllable.stress or has_quantity(syllable)
+
+
+@pytest.mark.parametrize("word, expected", [
+    ("natur", "na.ˈtʉːr"),            # [final-stress] of rules/stress.txt: espeak-ng stresses na-
+    ("skrivit", "²ˈskriː.vɪt"),       # [short-suffixes]: espeak-ng's long iː in -it is shortened
+    ("hörn", "ˈhœːɳ"),                # long vowel before a fused ɳ keeps the lowered quality
+    ("skjuta", "²ˈɧʉː.ta"),           # [spelling-initial] skj: espeak-ng says ɕ
+    ("kortare", "²ˈkɔʈː.a.rə"),       # r restored before t from the spelling, then fused
+    ("polisen", "pʊ.ˈliː.sən"),       # [pretonic-o]
+], ids=lambda v: v if v.isalpha() else "")
+def test_repair_rules_on_words_outside_the_lexicon(word, expected):
+    assert word not in lexicon.project_lexicon()
+    u = analyse(word)
+    assert u.words[0].source == "espeak"
+    assert format_word(u.words[0].syllables, u.words[0].accent) == expected
