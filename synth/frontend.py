@@ -7,12 +7,14 @@ Order of work, and why:
    becomes phrase breaks, unreadable characters are refused with their position;
 2. look every word up in the user lexicons (latest first) and then the project lexicon
    (:mod:`lexicon`): these are hand-made and win over any rule;
-3. send all remaining distinct words to espeak-ng in one batched call (:mod:`synth.espeak_phonemes`)
+3. an unknown word made of two project-lexicon words is spoken as a compound (dag + bok);
+4. send all remaining distinct words to espeak-ng in one batched call (:mod:`synth.espeak_phonemes`)
    and repair its output (:mod:`synth.syllabify`, ``rules/repair.txt``): sj-sound, retroflexes, length,
    English switches, then syllabify, quantity and accent;
-4. connected-speech retroflexion across word boundaries inside each phrase (``för sent``).
+5. connected-speech retroflexion across word boundaries inside each phrase (``för sent``).
 
 Analyses are cached per distinct word, so a long text costs time in proportion to its length.
+Compounds are split with the shipped lexicon only (a user lexicon does not change the cache).
 """
 
 from __future__ import annotations

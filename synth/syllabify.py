@@ -407,7 +407,7 @@ def espeak_to_phones(word: str, tokens: tuple[str, ...]) -> tuple[list[str], lis
                 mapped = (token,)
             else:
                 raise IntraoralError(f"word {word!r}: espeak-ng phone {token!r} has no mapping in rules/repair.txt")
-        for k, phone in enumerate(mapped):
+        for phone in mapped:
             # the stress goes on the first vowel the token produced
             phones.append(phone)
             stresses.append(stress if is_vowel(phone) else 0)
