@@ -127,6 +127,8 @@ def register_timing(sub, parent) -> None:
     add_text_arguments(p)
     p.add_argument("--format", choices=("json", "textgrid", "textgrid-short", "pho"), default="json")
     p.add_argument("-o", "--output", metavar="FILE", help="write to FILE instead of standard output")
+    p.add_argument("--explain", action="store_true",
+                   help="print each phone's duration with the rules that made it instead of the timeline")
     rate_and_rules(p)
     p.set_defaults(run=run_timeline)
 
@@ -135,6 +137,8 @@ def register_timing(sub, parent) -> None:
     add_text_arguments(p, required=False)
     p.add_argument("--timing", metavar="FILE", help="phone timing (.json, .TextGrid, .pho) instead of text")
     p.add_argument("-o", "--output", metavar="FILE", help="FILE.csv, .json or .npz (default: CSV on standard output)")
+    p.add_argument("--explain", action="store_true",
+                   help="print every target knot (phone, parameter, time, value, rule) instead of the frames")
     rate_and_rules(p)
     p.set_defaults(run=run_trajectories)
 
@@ -202,6 +206,19 @@ def run_timeline(args) -> int:
     from synth.formats import timeline_to_text
 
     use_rules_folder(args)
+    if args.explain:
+        from synth.frontend import analyse
+        from synth.timing import check_rate, explain_durations
+
+        check_rate(args.rate)
+        items = explain_durations(analyse(read_text_argument(args), user_lexicons=args.lexicon), rate=args.rate)
+        rows = ["phone  ms      inherent minimum  rule / factors"]
+        for d in items:
+            factors = "; ".join(f"x{f:g} {r}" for r, f in d.factors)
+            rows.append(f"{d.phone:<6} {d.duration_ms:7.1f} {d.inherent_ms:6.0f} {d.minimum_ms:7.0f}   {d.rule}"
+                        + (f"; {factors}" if factors else ""))
+        emit(args, "\n".join(rows) + "\n")
+        return 0
     timeline = timeline_from_args(args)
     emit(args, timeline_to_text(timeline, args.format))
     return 0
@@ -216,6 +233,14 @@ def run_trajectories(args) -> int:
 
         check_writable(args.output)
     traj = trajectories_with_warnings(timeline_from_args(args))
+    if args.explain:
+        rows = ["phone symbol parameter kind    time_s   value  target  resist  rule"]
+        for k in traj.provenance:
+            target = "-" if k["target"] is None else f"{k['target']:.3f}"
+            rows.append(f"{k['phone']:>5} {k['symbol']:<6} {k['parameter']:<9} {k['kind']:<7} {k['time_s']:7.3f} "
+                        f"{k['value']:7.3f} {target:>7} {k['resistance']:6.2f}  {k['rule']}")
+        emit(args, "\n".join(rows) + "\n")
+        return 0
     if args.output:
         write_trajectories(traj, args.output)
         info(args, f"wrote {traj.n_frames} frames ({traj.times_s[-1]:.2f} s) to {args.output}")
@@ -288,7 +313,98 @@ def run_convert(args) -> int:
 
 
 def register_model(sub, parent) -> None:
-    return None
+    model = sub.add_parser("model", parents=[parent], help="build or inspect the tongue model file")
+    model_sub = model.add_subparsers(dest="model_command", metavar="WHAT")
+    p = model_sub.add_parser("build", parents=[parent], help="build the default speaker (deterministic)")
+    p.add_argument("-o", "--output", metavar="FILE.npz", default=None,
+                   help="model file to write (default: the shipped synth/models/default_speaker.npz)")
+    p.set_defaults(run=run_model_build)
+    p = model_sub.add_parser("info", parents=[parent], help="summarise a model file: sizes, ranges, checks")
+    p.add_argument("file", metavar="FILE", nargs="?", default=None, help="model file (default: the shipped speaker)")
+    p.add_argument("--model", metavar="FILE", default=None, help="same as FILE")
+    p.set_defaults(run=run_model_info)
+    model.set_defaults(run=lambda args: (model.print_help(sys.stderr), 2)[1])
+
+    p = sub.add_parser("epg", parents=[parent],
+                       help="virtual EPG (62 electrodes, COG, LAT) for TEXT or a trajectory file")
+    add_text_arguments(p, required=False)
+    p.add_argument("--trajectories", metavar="FILE", help="trajectory file (.csv/.json/.npz) instead of TEXT")
+    p.add_argument("-o", "--output", metavar="FILE", required=True,
+                   help="FILE.json (frames + phones), FILE.csv (one line per frame) or FILE.png (palatograms)")
+    p.add_argument("--model", metavar="FILE", help="tongue model file (default: the shipped speaker)")
+    p.add_argument("--collisions", choices=("grid", "exact"), default="grid",
+                   help="collision correction before the contacts are read (default: grid)")
+    p.add_argument("--strip", action="store_true",
+                   help="PNG: palatograms evenly spaced over time instead of one per phone midpoint")
+    p.add_argument("--rate", type=float, default=1.0, help="speaking rate for TEXT (2 = twice as fast)")
+    p.set_defaults(run=run_epg)
+
+
+def run_model_build(args) -> int:
+    from synth.model import DEFAULT_MODEL_PATH, save_model
+    from synth.model_builder import build_model_with_candidates
+
+    path = args.output or str(DEFAULT_MODEL_PATH)
+    save_model(build_model_with_candidates(), path)
+    info(args, f"wrote model to {path}")
+    return 0
+
+
+def run_model_info(args) -> int:
+    from synth.model import load_model, model_summary
+
+    if args.file and args.model:
+        raise IntraoralError("give the model file either as FILE or with --model, not both")
+    sys.stdout.write(model_summary(load_model(args.file or args.model)))
+    return 0
+
+
+def run_epg(args) -> int:
+    from pathlib import Path as _Path
+
+    from synth.atomic import check_writable, write_text_atomic
+    from synth.model import load_model
+    from synth.pipeline import result_from_timeline, result_from_trajectories
+
+    out = _Path(args.output)
+    kind = out.suffix.lower()
+    if kind not in (".json", ".csv", ".png"):
+        raise IntraoralError(f"{out}: unknown output type {out.suffix or '(none)'!r}: expected .json, .csv or .png")
+    check_writable(out)
+    text = read_text_argument(args)
+    if (text is None) == (args.trajectories is None):
+        raise IntraoralError("give either TEXT (or --text-file) or --trajectories FILE")
+    model = load_model(args.model)
+    if args.trajectories is not None:
+        from synth.formats import read_trajectories
+
+        result = result_from_trajectories(read_trajectories(args.trajectories), model=model,
+                                          collisions=args.collisions)
+    else:
+        from synth.frontend import analyse
+        from synth.timing import build_timeline
+
+        if not text.strip():
+            raise IntraoralError("empty text: nothing to say")
+        timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
+        result = result_from_timeline(timeline, model=model, collisions=args.collisions)
+    epg, timeline = result.epg, result.timeline
+    if kind == ".png":
+        from render.palatogram import write_palatograms
+
+        write_palatograms(out, epg, model, timeline=timeline, mode="strip" if args.strip else None)
+    elif kind == ".json":
+        import json
+
+        from synth.epg import epg_frames_to_json
+
+        write_text_atomic(out, json.dumps(epg_frames_to_json(epg, model, timeline), ensure_ascii=False) + "\n")
+    else:
+        from synth.epg import epg_frames_to_csv
+
+        write_text_atomic(out, epg_frames_to_csv(epg, model))
+    info(args, f"wrote {len(epg.times_s)} EPG frames to {out}")
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------
@@ -317,6 +433,8 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--vowel", default="a", help="context vowel of the /VCV/ unit (default a)")
     p.add_argument("--no-classes", action="store_true",
                    help="minimise the electrode error alone, without keeping each phone's contact class")
+    p.add_argument("--rounds", type=int, default=1,
+                   help="repeat the +-0.4 search around the previous result up to N times (default 1, the paper's)")
     p.add_argument("--quick", action="store_true",
                    help="a lighter search (3 values per parameter from step 0.4 down to 0.05) for quick looks")
     p.add_argument("--write", action="store_true", help="write the tuned targets into the target rule file")
@@ -391,14 +509,18 @@ def register_audio(sub, parent) -> None:
     p.add_argument("--voice", choices=("formant", "espeak"), default="formant",
                    help="formant: the built-in Klatt-style voice (default); espeak: espeak-ng's own voice")
     p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast; default 1)")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative timing rule files (as for 'timeline')")
     p.add_argument("--sample-rate", type=int, default=None, metavar="HZ",
                    help="output sample rate in Hz (default 22050 for the formant voice, espeak's own for espeak)")
     p.set_defaults(run=run_audio)
 
 
 def audio_for_arguments(args):
-    """(samples, rate, timeline) for the ``audio`` command's arguments: the same Timeline the
-    ``timeline`` command gives for the same text and options (analyse -> build_timeline)."""
+    """(samples, rate, timeline) for the ``audio`` command's arguments.
+
+    The formant voice speaks exactly the Timeline that ``intraoral timeline`` gives for the same
+    text and options (both go through :func:`timeline_from_args`); espeak makes its own.
+    """
     import math
 
     from synth.audio import DEFAULT_SAMPLE_RATE, formant_voice
@@ -407,20 +529,14 @@ def audio_for_arguments(args):
         raise IntraoralError(f"--rate must be a positive number, got {args.rate}")
     if args.sample_rate is not None and not 8000 <= args.sample_rate <= 96000:
         raise IntraoralError(f"--sample-rate {args.sample_rate}: expected a rate between 8000 and 96000 Hz")
-    if args.timing is not None:
-        if args.text is not None or args.text_file is not None:
-            raise IntraoralError("give either TEXT/--text-file or --timing, not both")
-        if args.voice != "formant":
-            raise IntraoralError("--timing works with the formant voice only (espeak makes its own timing)")
-        from synth.formats import read_timeline
-
-        timeline = read_timeline(args.timing)
-        rate = args.sample_rate or DEFAULT_SAMPLE_RATE
-        return formant_voice(timeline, sample_rate=rate), rate, timeline
-    text = read_text_argument(args)
-    if text is None:
-        raise IntraoralError("no text given: pass TEXT, '-' for standard input, --text-file FILE or --timing FILE")
+    if args.timing is not None and (args.text is not None or args.text_file is not None):
+        raise IntraoralError("give either TEXT/--text-file or --timing, not both")
     if args.voice == "espeak":
+        if args.timing is not None:
+            raise IntraoralError("--timing works with the formant voice only (espeak makes its own timing)")
+        text = read_text_argument(args)
+        if text is None:
+            raise IntraoralError("no text given: pass TEXT, '-' for standard input or --text-file FILE")
         from synth.espeak_voice import espeak_voice
 
         samples, rate, timeline = espeak_voice(text)
@@ -431,10 +547,8 @@ def audio_for_arguments(args):
             samples = resample_poly(samples, args.sample_rate // divisor, rate // divisor).astype("float32")
             rate = args.sample_rate
         return samples, rate, timeline
-    from synth.frontend import analyse
-    from synth.timing import build_timeline
-
-    timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
+    use_rules_folder(args)
+    timeline = timeline_from_args(args)
     rate = args.sample_rate or DEFAULT_SAMPLE_RATE
     return formant_voice(timeline, sample_rate=rate), rate, timeline
 
@@ -479,12 +593,10 @@ def register_render(sub, parent) -> None:
 
 
 def run_render(args) -> int:
-    from render.video import check_video_options
     from synth import pipeline
     from synth.formats import read_trajectories
 
-    check_video_options(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
-                        frames_dir=args.frames)
+    check_video_arguments(args)  # options, output path and EGL, before any work
     trajectories = read_trajectories(args.trajectories)
     audio = sample_rate = None
     if args.audio is not None:
@@ -516,6 +628,7 @@ def run_still(args) -> int:
     import numpy as np
 
     from render.frames import resample
+    from render.gl import create_context
     from render.scene import Renderer, check_view, parse_background, parse_size
     from render.video import write_png
     from synth import pipeline
@@ -523,6 +636,7 @@ def run_still(args) -> int:
 
     check_writable(args.output)
     view, size, background = check_view(args.view), parse_size(args.size), parse_background(args.background)
+    create_context().release()  # a missing EGL is reported before any synthesis work
     text = read_text_argument(args)
     if args.trajectories is not None:
         if text is not None:
