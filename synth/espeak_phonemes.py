@@ -21,6 +21,9 @@ CHUNK_WORDS = 4000
 
 LANGUAGE = "sv"
 
+MAX_CACHED_WORDS = 200_000
+"""The cache is emptied when it would grow past this many words (bounded memory over many texts)."""
+
 _backend = None
 _lock = threading.Lock()
 _cache: dict[str, tuple[str, ...]] = {}
@@ -79,6 +82,9 @@ def phonemize_words(words: Iterable[str]) -> dict[str, tuple[str, ...]]:
     """
     wanted = list(dict.fromkeys(words))
     missing = [w for w in wanted if w not in _cache]
+    if missing and len(_cache) + len(missing) > MAX_CACHED_WORDS:
+        _cache.clear()
+        missing = wanted
     if missing:
         from phonemizer.separator import Separator
 
