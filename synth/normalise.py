@@ -10,7 +10,7 @@
   followed by two digits after an hour 0-24 is a time, not a decimal), a minus sign.
 - Abbreviations of ``rules/abbreviations.txt`` are expanded (t.ex. -> till exempel); their dots
   are not phrase breaks. Short all-capital words the lexicon does not know are spelt out (SVT).
-- Punctuation ``. , ; : ! ? … ( ) [ ] { } – —`` and a free-standing ``-`` end a phrase; quotes,
+- Punctuation ``. , ; : ! ? … ( ) [ ] { } – —``, a free-standing ``-`` and a blank line end a phrase; quotes,
   ``* / \\ _ ~ | < >`` and the like separate words; ``% & + = § @ $ € £ °`` are read as words.
 - Any other character (emoji, Cyrillic, Greek, CJK, control characters, ...) raises
   :class:`IntraoralError` naming it and its 1-based position: ``text position 12: cannot read
@@ -79,14 +79,15 @@ def _scanner() -> re.Pattern:
     abbrev_alt = "|".join(re.escape(a) for a in abbrevs)
     letter = r"(?:[^\W\d_][\u0300-\u036f]*)"
     return re.compile(
-        rf"(?P<abbr>(?<![^\W\d_])(?:{abbrev_alt})(?![^\W\d_]))"
+        rf"(?P<brk>\n[^\S\n]*\n)"  # a blank line ends a phrase too
+        rf"|(?P<abbr>(?<![^\W\d_])(?:{abbrev_alt})(?![^\W\d_]))"
         rf"|(?P<time>(?<![0-9])(?:[01]?[0-9]|2[0-4])[:.][0-5][0-9](?![0-9]|[,.][0-9]))"
         rf"|(?P<ordinal>(?<![0-9])[0-9]{{1,2}}:[ae](?![^\W\d_]))"
         rf"|(?P<minus>(?:(?<=\s)|^)[-−](?=[0-9]))"
         rf"|(?P<number>(?:[0-9]{{1,3}}(?:[ \u00a0][0-9]{{3}}(?![0-9]))+|[0-9]+)(?:[,.][0-9]+)?)"
         rf"|(?P<word>{letter}+)"
         rf"|(?P<hyphen>(?<=[^\W\d_])[-‐](?=[^\W\d_]))"
-        rf"|(?P<brk>[{re.escape(BREAK_CHARS)}]|(?:(?<=\s)|^)-(?=\s|$))"
+        rf"|(?P<brk2>[{re.escape(BREAK_CHARS)}]|(?:(?<=\s)|^)-(?=\s|$))"
         rf"|(?P<dash>-)"
         rf"|(?P<sep>[{re.escape(SEPARATOR_CHARS)}])"
         rf"|(?P<symbol>[{re.escape(''.join(SYMBOL_WORDS))}])"
@@ -235,7 +236,7 @@ def normalise(text: str, *, known: Callable[[str], bool] | None = None) -> list[
             current.append(Token("minus", span))
         elif kind == "symbol":
             current.extend(Token(w, span) for w in SYMBOL_WORDS[piece])
-        elif kind == "brk":
+        elif kind == "brk" or kind == "brk2":
             if current:
                 phrases.append(current)
                 current = []

@@ -199,6 +199,7 @@ def test_punctuation_and_casing():
     assert words_of("Hej! Vad heter DU? Jag - Olov (alltså).") == [
         ["hej"], ["vad", "heter", "du"], ["jag"], ["olov"], ["alltså"]]
     assert words_of("«Hej» sa hon") == [["hej", "sa", "hon"]]
+    assert words_of("Rubrik\n \nHej du\noch du") == [["rubrik"], ["hej", "du", "och", "du"]]  # blank line
 
 
 def test_short_capitals_are_spelt_out():
