@@ -302,3 +302,12 @@ def test_repair_rules_on_words_outside_the_lexicon(word, expected):
     u = analyse(word)
     assert u.words[0].source == "espeak"
     assert format_word(u.words[0].syllables, u.words[0].accent) == expected
+
+
+def test_later_user_lexicon_wins(tmp_path):
+    first, second = tmp_path / "a.tsv", tmp_path / "b.tsv"
+    first.write_text("flicka ˈflɪkː.a\n", encoding="utf-8")
+    second.write_text("flicka ²ˈfliː.ka\n", encoding="utf-8")
+    assert format_utterance(analyse("flicka", user_lexicons=[first, second])) == "²ˈfliː.ka\n"
+    assert format_utterance(analyse("flicka", user_lexicons=[second, first])) == "ˈflɪkː.a\n"
+    assert format_utterance(analyse("flicka")) == "²ˈflɪkː.a\n"
