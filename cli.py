@@ -301,6 +301,8 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--vowel", default="a", help="context vowel of the /VCV/ unit (default a)")
     p.add_argument("--no-classes", action="store_true",
                    help="minimise the electrode error alone, without keeping each phone's contact class")
+    p.add_argument("--no-seek", action="store_true",
+                   help="never re-centre on the nearest class-keeping articulation when the class is out of reach")
     p.add_argument("--rounds", type=int, default=1,
                    help="repeat the +-0.4 search around the previous result up to N times (default 1, the paper's)")
     p.add_argument("--quick", action="store_true",

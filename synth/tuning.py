@@ -36,6 +36,8 @@ SEARCH_LEVELS: tuple[tuple[int, float], ...] = ((5, 0.2), (3, 0.1), (3, 0.05), (
 """(values per parameter, step) for each successive search step."""
 TRACK_LIMIT = 0.995
 """Tuned midpoints stay inside +-this, so rounded targets never push the trajectory into its clamp."""
+SEEK_SAMPLES = 50000
+"""Seeded random draws searched for the nearest class-keeping articulation when rounds cannot reach it."""
 ROBUST_STEP = 0.01
 """In the last step the class must survive this change (activation) of any one parameter."""
 DEFAULT_REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "epg_mocha_msak0.tsv"
@@ -280,6 +282,8 @@ class TuningResult:
     after: PatternScore
     evaluations: int
     reference_pattern: list[str] = field(default_factory=list)
+    recentred: np.ndarray | None = None
+    """Where the search was re-centred when the class was out of reach of the start (else None)."""
 
 
 def score_contacts(phone: str, contacts: np.ndarray, reference: np.ndarray, layout: ElectrodeLayout) -> PatternScore:
@@ -365,14 +369,7 @@ def _robust_first(phone, candidates, order, penalty, evaluate, layout, delta, lo
     return order, checked
 
 
-def tune_in_rounds(phone: str, start: np.ndarray, reference: np.ndarray, evaluate: Evaluator,
-                   layout: ElectrodeLayout, *, rounds: int = 1, **options) -> TuningResult:
-    """:func:`tune_articulation` repeated: each round searches +-0.4 around the previous round's
-    result, until ``rounds`` are done or a round changes nothing. ``rounds=1`` is the paper's search;
-    more rounds let a start far from any fitting articulation travel further (each step still bounded).
-    The result's ``start``/``before`` are those of the first round, ``tuned``/``after`` of the last."""
-    if rounds < 1:
-        raise IntraoralError(f"--rounds {rounds}: expected at least 1")
+def _rounds(phone, start, reference, evaluate, layout, rounds, options):
     first = result = tune_articulation(phone, start, reference, evaluate, layout, **options)
     evaluations = first.evaluations
     for _ in range(rounds - 1):
@@ -382,8 +379,48 @@ def tune_in_rounds(phone: str, start: np.ndarray, reference: np.ndarray, evaluat
         result = following
         if not moved:
             break
+    return first, result, evaluations
+
+
+def nearest_class_keeping(phone: str, start: np.ndarray, evaluate: Evaluator, layout: ElectrodeLayout,
+                          ranges: tuple[np.ndarray, np.ndarray], *, samples: int = SEEK_SAMPLES,
+                          seed: int = 0) -> np.ndarray | None:
+    """The activations closest to ``start`` that keep ``phone``'s contact class, among ``samples``
+    seeded uniform draws in ``ranges`` (evaluated in batches); ``None`` when no draw keeps it."""
+    rng = np.random.default_rng(seed)
+    low, high = (np.asarray(r, dtype=np.float64) for r in ranges)
+    draws = low + rng.random((samples, len(PARAMETERS))) * (high - low)
+    ok = contact_class_ok(phone, np.asarray(evaluate(draws), dtype=bool), layout)
+    if not ok.any():
+        return None
+    keeping = draws[ok]
+    return keeping[np.argmin(np.linalg.norm(keeping - start[None], axis=1))]
+
+
+def tune_in_rounds(phone: str, start: np.ndarray, reference: np.ndarray, evaluate: Evaluator,
+                   layout: ElectrodeLayout, *, rounds: int = 1, seek: bool = True, **options) -> TuningResult:
+    """:func:`tune_articulation` repeated: each round searches +-0.4 around the previous round's
+    result, until ``rounds`` are done or a round changes nothing. ``rounds=1`` is the paper's search;
+    more rounds let a start far from any fitting articulation travel further (each step still bounded).
+
+    When the class is kept (``keep_class``) but no round reaches it and ``seek`` is on, the search is
+    re-centred on :func:`nearest_class_keeping` and run again from there (``recentred`` in the result).
+    The result's ``start``/``before`` are those of the original start, ``tuned``/``after`` of the end."""
+    if rounds < 1:
+        raise IntraoralError(f"--rounds {rounds}: expected at least 1")
+    start = np.asarray(start, dtype=np.float64)
+    first, result, evaluations = _rounds(phone, start, reference, evaluate, layout, rounds, options)
+    recentred = None
+    if seek and options.get("keep_class", True) and not result.after.class_ok:
+        ranges = options.get("ranges") or (-np.ones(6), np.ones(6))
+        recentred = nearest_class_keeping(phone, start, evaluate, layout, ranges)
+        evaluations += SEEK_SAMPLES
+        if recentred is not None:
+            _, result, more = _rounds(phone, recentred, reference, evaluate, layout, rounds, options)
+            evaluations += more
     return TuningResult(phone=phone, start=first.start, tuned=result.tuned, before=first.before,
-                        after=result.after, evaluations=evaluations, reference_pattern=first.reference_pattern)
+                        after=result.after, evaluations=evaluations, reference_pattern=first.reference_pattern,
+                        recentred=recentred)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -411,6 +448,9 @@ def report_table(results: list[TuningResult]) -> str:
     lines.append("")
     lines.append("tuned activations (" + " ".join(PARAMETERS) + "):")
     for r in results:
+        if r.recentred is not None:
+            lines.append(f"  {r.phone:<4} class out of reach of the start: re-centred on "
+                         + " ".join(f"{v:+.3f}" for v in r.recentred))
         delta = r.tuned - r.start
         lines.append(f"  {r.phone:<4} start " + " ".join(f"{v:+.3f}" for v in r.start)
                      + "  tuned " + " ".join(f"{v:+.3f}" for v in r.tuned)
@@ -429,7 +469,9 @@ def report_json(results: list[TuningResult]) -> dict:
             "phones": [{"phone": r.phone, "start": [round(float(v), 6) for v in r.start],
                         "tuned": [round(float(v), 6) for v in r.tuned], "before": score(r.before),
                         "after": score(r.after), "reference": r.reference_pattern,
-                        "evaluations": r.evaluations} for r in results]}
+                        "evaluations": r.evaluations,
+                        "recentred": None if r.recentred is None else [round(float(v), 6) for v in r.recentred]}
+                       for r in results]}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -526,6 +568,7 @@ def targets_for_midpoints(desired: dict[str, np.ndarray], vowel: str = "a", *, i
                              f"{', '.join(missing)} (split shared blocks such as 'phone t,d,n' first)")
     shift = {p: np.zeros(len(PARAMETERS)) for p in phones}
     want = np.array([desired[p] for p in phones])
+    limits = safe_target_bounds(phones, active)
 
     def changes_for(shifts) -> dict:
         out = {}
@@ -534,7 +577,8 @@ def targets_for_midpoints(desired: dict[str, np.ndarray], vowel: str = "a", *, i
             for g, q in enumerate(PARAMETERS):
                 onset, offset = table[p][q]
                 move = float(shifts[p][g])
-                clip = lambda v: float(np.clip(round(v + move, 3), -TARGET_LIMIT, TARGET_LIMIT))  # noqa: E731
+                low, high = limits[p][q]
+                clip = lambda v: float(np.clip(round(v + move, 3), low, high))  # noqa: E731
                 out[p][q] = (clip(onset), None if offset is None else clip(offset))
         return out
 
@@ -569,11 +613,55 @@ def targets_for_midpoints(desired: dict[str, np.ndarray], vowel: str = "a", *, i
     return final, {p: current[i] for i, p in enumerate(phones)}
 
 
+TARGET_RANGES = {"TA": (-1.0, 0.18)}
+"""Hard limits on written targets: TA keeps the paper's range (-1.0 .. 0.18) in the rules as well."""
+
+
+def safe_target_bounds(phones: list[str], path=None) -> dict[str, dict[str, tuple[float, float]]]:
+    """Per phone and parameter, the target interval whose trajectory never needs clamping.
+
+    A consonant's knot is ``r * target + (1 - r) * track`` (coarticulation resistance r); the vowel
+    track stays between the lowest and highest vowel (or pause) target of the rules, so targets within
+    these bounds keep the knot inside [-1, 1] in every vowel context (no clamp warnings in ordinary
+    synthesis). Also within the rules' virtual-target limit and :data:`TARGET_RANGES`.
+    """
+    from rules.loader import TARGET_LIMIT, load_target_rules, target_table
+    from synth.phoneset import PAUSE, features
+
+    table = target_table(path)
+    track = {q: [] for q in PARAMETERS}
+    for phone, entry in table.items():
+        if phone == PAUSE or features(phone).is_vowel:
+            for q, (onset, offset) in entry.items():
+                track[q] += [onset] + ([offset] if offset is not None else [])
+    resistance: dict[str, dict[str, float]] = {p: {} for p in phones}
+    for block in load_target_rules(path).blocks:
+        if block.header.is_plain and block.header.selector.kind == "phones":
+            for p in phones:
+                if p in block.header.selector.phones:
+                    resistance[p].update({q: t.resistance for q, t in block.targets.items() if t.onset is not None})
+    bounds = {}
+    margin = 0.002
+    for p in phones:
+        bounds[p] = {}
+        for q in PARAMETERS:
+            r = resistance[p].get(q, 1.0)
+            low, high = -TARGET_LIMIT, TARGET_LIMIT
+            if r > 0 and track[q]:
+                low = max(low, (-1.0 - (1.0 - r) * min(track[q])) / r + margin)
+                high = min(high, (1.0 - (1.0 - r) * max(track[q])) / r - margin)
+            if q in TARGET_RANGES:
+                low, high = max(low, TARGET_RANGES[q][0]), min(high, TARGET_RANGES[q][1])
+            bounds[p][q] = (low, high)
+    return bounds
+
+
 def reachable_midpoints(phones: list[str], vowel: str = "a") -> tuple[np.ndarray, np.ndarray]:
     """The lowest and highest /VCV/ midpoint activations [shape=(n, 6)] each phone's rule can give.
 
-    Each parameter's target (onset and offset together) is pushed to the rules' virtual-target limit
-    (+-1.5: virtual targets, e.g. a jaw aiming beyond occlusion) on a temporary copy of the rules; with low coarticulation resistance the vowel track
+    Each parameter's target (onset and offset together) is pushed to the limits of
+    :func:`safe_target_bounds` (virtual targets allowed, e.g. a jaw aiming beyond occlusion, as long as
+    no vowel context needs clamping) on a temporary copy of the rules; with low coarticulation resistance the vowel track
     keeps the midpoint well inside [-1, 1]. The tuning searches only inside these bounds, so every
     tuned articulation can be written back as targets.
     """
@@ -583,6 +671,7 @@ def reachable_midpoints(phones: list[str], vowel: str = "a") -> tuple[np.ndarray
 
     active = rule_path("targets.rules")
     table = target_table(active)
+    limits = safe_target_bounds(phones, active)
     bounds = []
     with _RulesFolder(active) as folder, warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -593,7 +682,8 @@ def reachable_midpoints(phones: list[str], vowel: str = "a") -> tuple[np.ndarray
                 for q in PARAMETERS:
                     onset, offset = table.get(p, {}).get(q, (0.0, None))
                     values = [onset] + ([offset] if offset is not None else [])
-                    move = (TARGET_LIMIT - max(values)) if direction > 0 else (-TARGET_LIMIT - min(values))
+                    low, high = limits[p][q]
+                    move = (high - max(values)) if direction > 0 else (low - min(values))
                     changes[p][q] = (round(onset + move, 3), None if offset is None else round(offset + move, 3))
             rewrite_targets(folder.path, changes)
             bounds.append(vcv_midpoints(phones, vowel))
@@ -620,10 +710,13 @@ def run_tuning_command(args) -> int:
     model = load_model(args.model) if args.model else load_model()
     layout = ElectrodeLayout.of_model(model)
     natural = read_reference(reference_path, layout)
-    absent = [p for p in phones if p not in natural]
+    absent = [p for p in phones if p not in natural and p not in PHONE_CLASSES]
     if absent:
         raise IntraoralError(f"{reference_path}: no reference pattern for {', '.join(absent)} "
-                             f"(has {', '.join(sorted(natural))})")
+                             f"(has {', '.join(sorted(natural))}; without one a phone needs a contact class)")
+    class_only = [p for p in phones if p not in natural]
+    for p in class_only:    # no natural pattern: keep the class with as little contact as possible
+        natural[p] = np.zeros(N_ELECTRODES)
     quiet = getattr(args, "quiet", False)
     evaluate = model_evaluator(model)
     ranges = parameter_ranges(model)
@@ -637,22 +730,28 @@ def run_tuning_command(args) -> int:
         bounds = (np.maximum(ranges[0], reach_low[i]), np.minimum(ranges[1], reach_high[i]))
         results.append(tune_in_rounds(phone, start, natural[phone] >= CONTACT_THRESHOLD, evaluate, layout,
                                       rounds=args.rounds, ranges=bounds, levels=levels,
-                                      keep_class=not args.no_classes))
+                                      keep_class=not args.no_classes, seek=not args.no_seek))
     note = ""
     if args.write:
         from rules.loader import rewrite_targets, rule_path
 
-        changes, achieved = targets_for_midpoints({r.phone: r.tuned for r in results}, args.vowel)
-        rewrite_targets(None, changes)
-        written = rule_path("targets.rules")
-        for r in results:         # report what the rewritten rules give, not the search's own optimum
-            gap = float(np.max(np.abs(achieved[r.phone] - r.tuned)))
-            r.tuned = achieved[r.phone]
-            r.after = score_contacts(r.phone, evaluate(r.tuned[None])[0], natural[r.phone] >= CONTACT_THRESHOLD,
-                                     layout)
-            note += f"  {r.phone}: max |midpoint - searched optimum| = {gap:.4f}\n"
-        note = (f"\nwrote the tuned targets of {', '.join(phones)} to {written}; 'after' and 'tuned' are the "
-                f"/{args.vowel}C{args.vowel}/ midpoints of the rewritten rules\n" + note)
+        if class_only:
+            note += (f"\nnot written (no natural pattern, tuned by contact class alone): "
+                     f"{', '.join(class_only)}\n")
+        results_written = [r for r in results if r.phone not in class_only]
+        if results_written:
+            changes, achieved = targets_for_midpoints({r.phone: r.tuned for r in results_written}, args.vowel)
+            rewrite_targets(None, changes)
+            gaps = ""
+            for r in results_written:  # report what the rewritten rules give, not the search's own optimum
+                gap = float(np.max(np.abs(achieved[r.phone] - r.tuned)))
+                r.tuned = achieved[r.phone]
+                r.after = score_contacts(r.phone, evaluate(r.tuned[None])[0],
+                                         natural[r.phone] >= CONTACT_THRESHOLD, layout)
+                gaps += f"  {r.phone}: max |midpoint - searched optimum| = {gap:.4f}\n"
+            note = (f"\nwrote the tuned targets of {', '.join(r.phone for r in results_written)} to "
+                    f"{rule_path('targets.rules')}; 'after' and 'tuned' are the /{args.vowel}C{args.vowel}/ "
+                    f"midpoints of the rewritten rules\n" + gaps + note)
     text = report_table(results) + note
     sys.stdout.write(text)
     if args.output:

@@ -149,16 +149,17 @@ def test_class_constraint_outranks_the_electrode_error():
 
 
 def test_targets_for_midpoints_reach_the_wanted_aca_midpoints():
-    from synth.tuning import targets_for_midpoints, vcv_midpoints
+    from synth.tuning import reachable_midpoints, targets_for_midpoints, vcv_midpoints
 
     phones = ["t", "s", "k"]
     start = vcv_midpoints(phones)
-    wanted = {p: np.clip(start[i] + np.array([0.1, -0.2, 0.15, 0.1, -0.1, 0.2]) * (-1) ** i, -1, 1)
-              for i, p in enumerate(phones)}
-    wanted["t"][4] = min(wanted["t"][4], 0.18)
+    low, high = reachable_midpoints(phones)
+    assert np.all(low <= start + 1e-9) and np.all(start <= high + 1e-9)
+    wanted = {p: low[i] + (high[i] - low[i]) * np.array([0.3, 0.6, 0.45, 0.7, 0.2, 0.55]) for i, p in enumerate(phones)}
     changes, achieved = targets_for_midpoints(wanted)
     for p in phones:
         assert np.max(np.abs(achieved[p] - wanted[p])) < 2e-3, p
         assert set(changes[p]) == {"JH", "TB", "TD", "TT", "TA", "TW"}
+        assert all(-1.0 <= changes[p]["TA"][0] <= 0.18 for p in phones)     # TA keeps the paper's range
     onset, offset = changes["s"]["TT"]
     assert offset is not None and onset - offset == pytest.approx(0.2, abs=2e-3)   # /s/ keeps its tip drop
