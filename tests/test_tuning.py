@@ -7,7 +7,7 @@ import pytest
 
 from conftest import SHARED, run_cli
 from synth.errors import IntraoralError
-from synth.tuning import (PHONE_CLASSES, ElectrodeLayout, cog_lat, contact_class_ok, read_reference,
+from synth.tuning import (ElectrodeLayout, cog_lat, contact_class_ok, pattern_text, read_reference,
                           report_table, tune_articulation)
 
 LAYOUT = ElectrodeLayout.reading()
@@ -163,3 +163,79 @@ def test_targets_for_midpoints_reach_the_wanted_aca_midpoints():
         assert all(-1.0 <= changes[p]["TA"][0] <= 0.18 for p in phones)     # TA keeps the paper's range
     onset, offset = changes["s"]["TT"]
     assert offset is not None and onset - offset == pytest.approx(0.2, abs=2e-3)   # /s/ keeps its tip drop
+
+
+# ---- the shipped, tuned Swedish targets on the shipped model ------------------------------------
+
+TUNED = ["t", "d", "n", "s", "l", "k"]
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    from synth.model import load_model
+    from synth.tuning import model_evaluator, vcv_midpoints
+
+    model = load_model()
+    layout = ElectrodeLayout.of_model(model)
+    evaluate = model_evaluator(model)
+    midpoints = vcv_midpoints(TUNED + ["iː"])
+    contacts = evaluate(midpoints)
+    return layout, dict(zip(TUNED + ["iː"], contacts))
+
+
+@pytest.mark.parametrize("phone", TUNED)
+def test_tuned_targets_keep_the_contact_class_at_the_aca_midpoint(shipped, phone):
+    layout, contacts = shipped
+    assert contact_class_ok(phone, contacts[phone][None], layout)[0], "\n".join(pattern_text(contacts[phone], layout))
+
+
+@pytest.mark.parametrize("phone", TUNED)
+def test_tuned_targets_match_the_natural_pattern_within_25_percent(shipped, shared_dir, phone):
+    layout, contacts = shipped
+    natural = read_reference(shared_dir / "reference" / "epg_mocha_msak0.tsv", layout)[phone] >= 0.5
+    errors = int(np.count_nonzero(contacts[phone] != natural))
+    assert errors <= 0.25 * 62, errors
+
+
+@pytest.mark.xfail(strict=False, reason="the /iː/ targets (not tuned here: no natural pattern) give no palate "
+                   "contact on the shipped model; see the fit helper's report")
+def test_long_i_touches_laterally_without_central_closure(shipped):
+    layout, contacts = shipped
+    assert contact_class_ok("iː", contacts["iː"][None], layout)[0]
+
+
+def test_cli_tuning_prints_the_before_after_table_and_rewrites_only_the_tuned_phone(tmp_path, monkeypatch,
+                                                                                   shared_dir):
+    import json
+
+    from rules import rule_file
+
+    folder = tmp_path / "rules"
+    folder.mkdir()
+    original = rule_file("targets.rules").read_text(encoding="utf-8")
+    (folder / "targets.rules").write_text(original, encoding="utf-8")
+    monkeypatch.setenv("INTRAORAL_RULES", str(folder))
+    report = tmp_path / "report.json"
+    done = run_cli("fit", "epg", "--phones", "l", "--quick", "--write", "-o", str(report))
+    assert done.returncode == 0, done.stderr
+    table = done.stdout
+    assert "miss" in table and "err%" in table and "COG" in table and "LAT" in table
+    assert any(line.startswith("l ") for line in table.splitlines())
+    data = json.loads(report.read_text())["phones"][0]
+    assert data["phone"] == "l" and data["after"]["class_ok"]
+    assert data["after"]["missing"] + data["after"]["false"] <= data["before"]["missing"] + data["before"]["false"]
+    rewritten = (folder / "targets.rules").read_text(encoding="utf-8").splitlines()
+    changed = [i for i, (a, b) in enumerate(zip(original.splitlines(), rewritten)) if a != b]
+    block = original.splitlines().index("phone l")
+    assert all(block < i <= block + 6 for i in changed)
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--phones", "x"], "--phones: unknown phone 'x'"),
+    (["--phones", "t", "--reference", "nowhere.tsv"], "nowhere.tsv: no such reference EPG file"),
+    (["--phones", "m"], "no reference pattern for m"),
+], ids=["unknown-phone", "missing-reference", "no-pattern"])
+def test_cli_tuning_bad_input(args, expected):
+    done = run_cli("fit", "epg", *args)
+    assert done.returncode == 2
+    assert expected in done.stderr and len(done.stderr.strip().splitlines()) == 1
