@@ -3,9 +3,10 @@
 62 electrodes of a Reading palate lie on the model's palate surface: row 1 (alveolar, 6 electrodes,
 columns 2-7) to row 8 (back of the hard palate, 8 electrodes); column 1 is the speaker's left.
 An electrode is **in contact** when the tongue surface point closest to it (the nearest tongue
-vertex of the upper surface, if within ``REACH_MM`` = 3.5 mm, about half the tongue mesh's vertex
-spacing plus a margin) touches or has passed the palate surface: its vertical gap to the
-triangulated boundary ``B_p`` is at most ``tolerance_mm`` (the model file's
+vertex of the upper surface, if within ``REACH_MM`` = 5 mm, about the tongue mesh's vertex
+spacing plus a margin) touches or has passed the palate surface: its gap to the
+boundary ``B_p`` (measured as in the detection test of section 4.1.2: the dot product of the
+vector from the nearest grid corner with the cell normal) is at most ``tolerance_mm`` (the model file's
 ``epg_contact_tolerance_mm``, 0.5 mm by default: corrected vertices lie on the boundary, and a vertex
 within half a millimetre of it presses the electrode through the tongue's soft surface).
 
@@ -27,10 +28,10 @@ from synth.types import EpgFrames, Shapes
 
 DEFAULT_TOLERANCE_MM = 0.5
 CANDIDATE_GAP_MM = 2.0
-REACH_MM = 3.5
+REACH_MM = 5.0
 """An electrode whose nearest tongue vertex is farther than this is not covered by the tongue."""
 N_ELECTRODES = 62
-CANDIDATE_SAMPLES = 3000
+CANDIDATE_SAMPLES = 12000
 
 
 def _upper_surface(model) -> np.ndarray:
@@ -97,6 +98,22 @@ def electrode_candidates(model) -> np.ndarray:
     return cand
 
 
+def _candidate_pairs(model, cand) -> dict:
+    """The (electrode, candidate vertex) pairs without padding, grouped by electrode (cached)."""
+    cache = model.__dict__.setdefault("_epg_cache", {})
+    key = ("pairs", id(cand), cand.shape)
+    if key not in cache:
+        lists = [np.unique(row) for row in np.asarray(cand)]
+        vertices = np.unique(np.concatenate(lists))
+        where = {int(v): i for i, v in enumerate(vertices)}
+        local = np.array([where[int(v)] for row in lists for v in row], dtype=np.intp)
+        electrode = np.repeat(np.arange(len(lists)), [len(r) for r in lists])
+        starts = np.concatenate([[0], np.cumsum([len(r) for r in lists])[:-1]]).astype(np.intp)
+        cache[key] = {"vertices": vertices, "local": local, "starts": starts,
+                      "electrode_xyz": np.asarray(model.electrodes, np.float32)[electrode]}
+    return cache[key]
+
+
 def contact_tolerance_mm(model) -> float:
     return float(getattr(model, "metadata", {}).get("epg_contact_tolerance_mm", DEFAULT_TOLERANCE_MM))
 
@@ -117,20 +134,32 @@ def virtual_epg(model, shapes: Shapes, *, tolerance_mm: float | None = None,
     else:
         cand = electrode_candidates(model)  # (62, K)
     n = verts.shape[0]
-    k = cand.shape[1]
-    flat = cand.reshape(-1)
-    # All candidates of all electrodes in one gather per frame block: (n, 62, K) distances.
-    sub = verts[:, flat].astype(np.float32).reshape(n, N_ELECTRODES, k, 3)
-    sub -= np.asarray(model.electrodes, np.float32)[None, :, None, :]
-    d2 = np.einsum("nekc,nekc->nek", sub, sub)
-    best = np.argmin(d2, axis=2)
-    best_d2 = np.take_along_axis(d2, best[..., None], axis=2)[..., 0]
-    best_v = cand[np.arange(N_ELECTRODES)[None, :], best]
-    near = verts[np.arange(n)[:, None], best_v]
-    nx, ny, nz = near[..., 0], near[..., 1], near[..., 2]
-    h = surface_height(model.palate_grid_x, model.palate_grid_y, model.palate_grid_z, nx, ny)
-    gap = h - nz
-    contacts = (np.nan_to_num(gap, nan=np.inf) <= tol) & (best_d2 <= REACH_MM ** 2)
+    pairs = _candidate_pairs(model, cand)
+    # Coordinates of every candidate vertex, and whether it touches the palate: the dot product of
+    # the paper's detection test (section 4.1.2), i.e. the signed distance along the cell normal from
+    # the nearest grid corner, at least -tolerance.
+    from synth.collision import _lookup
+
+    pts = np.take(verts, pairs["vertices"], axis=1).astype(np.float32)  # (n, U, 3)
+    lookup = _lookup(model.palate_grid_x, model.palate_grid_y, model.palate_grid_z)
+    t = np.take(lookup.table32, lookup.rows(pts[..., 0], pts[..., 1]), axis=0)
+    above = (pts[..., 0] - t[..., 0]) * t[..., 3]
+    above += (pts[..., 1] - t[..., 1]) * t[..., 4]
+    above += (pts[..., 2] - t[..., 2]) * t[..., 5]
+    touching = above >= -tol  # off the grid the normal is zero: not touching (0 >= -tol needs tol > 0)
+    touching &= np.any(t[..., 3:] != 0, axis=-1)
+    # Squared distance of each (electrode, candidate) pair; per electrode the nearest touching and
+    # the nearest non-touching candidate decide (the nearest vertex touches when the first is nearer).
+    local = pairs["local"]
+    el = pairs["electrode_xyz"]
+    d2 = np.square(pts[:, local, 0] - el[:, 0])
+    d2 += np.square(pts[:, local, 1] - el[:, 1])
+    d2 += np.square(pts[:, local, 2] - el[:, 2])
+    touch_pair = touching[:, local]
+    inf = np.float32(np.inf)
+    near_touch = np.minimum.reduceat(np.where(touch_pair, d2, inf), pairs["starts"], axis=1)
+    near_other = np.minimum.reduceat(np.where(touch_pair, inf, d2), pairs["starts"], axis=1)
+    contacts = (near_touch <= near_other) & (near_touch <= np.float32(REACH_MM ** 2))
     cog, lat = contact_indices(model, contacts)
     times = np.asarray(shapes.times_s, float) if shapes.times_s is not None else np.arange(n) / 100.0
     return EpgFrames(times_s=times, contacts=contacts, cog=cog, lat=lat)
@@ -184,3 +213,15 @@ def epg_frames_to_json(epg: EpgFrames, model=None, timeline=None) -> dict:
         out["phones"] = [{"phone": p.phone, "start": round(p.start, 4), "end": round(p.end, 4)}
                          for p in timeline.phones]
     return out
+
+
+def epg_frames_to_csv(epg: EpgFrames, model=None) -> str:
+    """One line per frame: ``time,cog,lat,row1,...,row8`` (rows as in :func:`pattern_rows`)."""
+    rows = getattr(model, "electrode_rows", None)
+    cols = getattr(model, "electrode_columns", None)
+    lines = ["time,cog,lat," + ",".join(f"row{r}" for r in range(1, 9))]
+    for t, c, g, l in zip(epg.times_s, epg.contacts, epg.cog, epg.lat):
+        cog = "" if np.isnan(g) else f"{g:.4f}"
+        lat = "" if np.isnan(l) else f"{l:.4f}"
+        lines.append(f"{t:.4f},{cog},{lat}," + ",".join(pattern_rows(c, rows, cols)))
+    return "\n".join(lines) + "\n"

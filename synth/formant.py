@@ -27,8 +27,8 @@ from scipy.signal import lfilter
 from rules import read_rule_text, rule_file
 from synth import phoneset
 from synth.errors import IntraoralError
-from synth.prosody import f0_contour
-from synth.types import Timeline
+from synth.prosody import f0_contour, intensity_offset_db
+from synth.types import TimedPhone, Timeline
 
 CONTROL_PERIOD_S = 0.005
 """Control rate of the formant and bandwidth tracks (one frame per 5 ms, as in Klatt 1980)."""
@@ -36,19 +36,26 @@ SEED = 20031
 """Seed of the noise generator: the same Timeline always gives the same samples."""
 OPEN_QUOTIENT = 0.6
 """Fraction of each glottal period the glottis is open."""
-TILT_POLE = 0.35
+TILT_POLE = 0.2
 """One-pole low-pass on the glottal source (spectral tilt)."""
 JITTER = 0.006
 """Relative size of the slow random F0 perturbation."""
+SHIMMER = 0.03
+"""Relative standard deviation of the amplitude of successive glottal pulses."""
+INTRINSIC_F0_HZ = {"close": 5.0, "near-close": 3.5, "close-mid": 2.0, "mid": 0.0, "open-mid": -1.5,
+                   "near-open": -3.0, "open": -4.0}
+"""Intrinsic F0 of stressed vowels by height: close vowels are spoken on a slightly higher pitch."""
+UNDERSHOOT_TIME_S = 0.035
+"""Time constant of vowel undershoot: a 70 ms vowel gets 86 % of the way to its target."""
 UNSTRESSED_DB = -4.0
 """Voicing level of phones in unstressed syllables, relative to the rule file's AV."""
 OUTPUT_PEAK = 0.8
 """The waveform is scaled so its largest sample is this (full scale is 1.0)."""
 PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
 _OFF_DB = -60.0
-_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap"}
-_GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "FNP", "BNP", "BNZ",
-                "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms"}
+_SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms", "coart", "nasal", "tap", "hf"}
+_GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "HV5", "HV6", "FNP", "BNP", "BNZ",
+                "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms", "unaspirated_vot_ms"}
 RULE_FILE = "formants.rules"
 
 
@@ -195,8 +202,8 @@ class ControlTracks:
     """Synthesis parameters over time.
 
     Frame-rate tracks (one row per control frame of ``hop`` samples, value at the frame centre):
-    ``formants_hz`` and ``bandwidths_hz`` [shape=(n_frames, 4)] F1..F4, ``nasal_zero_hz``
-    [shape=(n_frames,)], ``parallel_db`` [shape=(n_frames, 6)] A2..A6, AB, ``f0_hz``
+    ``formants_hz`` and ``bandwidths_hz`` [shape=(n_frames, 4)] F1..F4, ``nasal_zero_hz`` and
+    ``high_voice_db`` (the phone's ``hf`` level) [shape=(n_frames,)], ``parallel_db`` [shape=(n_frames, 6)] A2..A6, AB, ``f0_hz``
     [shape=(n_frames,)]. Sample-rate tracks [shape=(n_samples,)] in dB (60 full, 0 off):
     ``voicing_db``, ``aspiration_db``, ``frication_db``.
     """
@@ -207,6 +214,7 @@ class ControlTracks:
     formants_hz: np.ndarray
     bandwidths_hz: np.ndarray
     nasal_zero_hz: np.ndarray
+    high_voice_db: np.ndarray
     parallel_db: np.ndarray
     f0_hz: np.ndarray
     voicing_db: np.ndarray
@@ -253,6 +261,44 @@ def _nearest_vowel(phones: list[str], i: int) -> int | None:
     return None
 
 
+def _unaspirated(symbols: list[str], i: int) -> bool:
+    """A voiceless stop is unaspirated after a voiceless fricative in its cluster ('sk', 'st', 'sp')
+    and before an obstruent ('kt', 'ps'), as in Swedish."""
+    def obstruent(j: int) -> bool:
+        if not 0 <= j < len(symbols) or symbols[j] == phoneset.PAUSE:
+            return False
+        f = phoneset.features(symbols[j])
+        return f.manner in ("stop", "fricative") and f.voicing == "voiceless" and symbols[j] != "h"
+
+    return obstruent(i + 1) or (obstruent(i - 1) and phoneset.features(symbols[i - 1]).manner == "fricative")
+
+
+def _consonant_targets(ac: PhoneAcoustics, symbols: list[str], i: int, table: list, schwa: PhoneAcoustics) -> list[float]:
+    """A consonant's F1..F4: its loci pulled ``coart`` of the way towards its vowel's formants."""
+    j = _nearest_vowel(symbols, i)
+    vowel = table[j] if j is not None else schwa
+    c = ac.get("coart")
+    return [v if loc is None else loc + c * (v - loc) for loc, v in zip(ac.formants_hz, vowel.formants_hz)]
+
+
+def _vowel_targets(ac: PhoneAcoustics, duration_s: float, symbols: list[str], i: int, table: list,
+                   schwa: PhoneAcoustics) -> list[float]:
+    """A vowel's F1..F3 with undershoot: the shorter the vowel, the more it stays towards the
+    consonants around it (``1 - exp(-duration / UNDERSHOOT_TIME_S)`` of the way to its target)."""
+    context = []
+    for j in (i - 1, i + 1):
+        if 0 <= j < len(table) and table[j] is not None and not phoneset.is_vowel(symbols[j]):
+            context.append(_consonant_targets(table[j], symbols, j, table, schwa))
+    targets = list(ac.formants_hz)
+    if not context:
+        return targets
+    reach = 1.0 - math.exp(-duration_s / UNDERSHOOT_TIME_S)
+    for k in range(3):
+        around = sum(c[k] for c in context) / len(context)
+        targets[k] = around + reach * (targets[k] - around)
+    return targets
+
+
 def _smooth(track: np.ndarray, width: int) -> np.ndarray:
     """Moving average along axis 0 with edge padding (``width`` frames)."""
     if width <= 1 or track.shape[0] < 2:
@@ -280,19 +326,29 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     frame_t = (np.arange(n_frames) * hop + 0.5 * hop) / sample_rate
     sample_t = np.arange(n_samples) / sample_rate
 
-    symbols = [p.phone for p in timeline.phones]
+    # gaps between phones (and before the first) are silence, as if they were pauses
+    phones: list[TimedPhone] = []
+    previous_end = 0.0
+    for phone in timeline.phones:
+        if phone.start > previous_end + 1e-3:
+            phones.append(TimedPhone(phoneset.PAUSE, previous_end, phone.start))
+        phones.append(phone)
+        previous_end = max(previous_end, phone.end)
+    symbols = [p.phone for p in phones]
     table = [None if s == phoneset.PAUSE else acoustics(rules, s) for s in symbols]
     schwa = rules.phones["ə"]
 
     formant_keys = [_Keys() for _ in range(4)]
     bandwidth_keys = [_Keys() for _ in range(4)]
     nasal_keys = _Keys()
+    high_voice_keys = _Keys()
+    intrinsic = _Keys()
     parallel_keys = [_Keys() for _ in PARALLEL_KEYS]
     av, ah, af = _Keys(), _Keys(), _Keys()
     vowel_tr = g["vowel_transition_ms"] / 1000.0
     cons_tr = g["consonant_transition_ms"] / 1000.0
 
-    for i, (phone, ac) in enumerate(zip(timeline.phones, table)):
+    for i, (phone, ac) in enumerate(zip(phones, table)):
         s, e = phone.start, phone.end
         d = e - s
         if d <= 0:
@@ -305,17 +361,17 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
             continue
         is_vowel = phoneset.is_vowel(phone.phone)
         manner = phoneset.features(phone.phone).manner
-        # formant targets, consonants pulled towards their vowel
+        # formant targets: consonants pulled towards their vowel, short vowels towards their consonants
         if is_vowel:
-            targets = list(ac.formants_hz)
+            targets = _vowel_targets(ac, d, symbols, i, table, schwa)
         else:
-            j = _nearest_vowel(symbols, i)
-            vowel = table[j] if j is not None else schwa
-            c = ac.get("coart")
-            targets = [v if loc is None else loc + c * (v - loc)
-                       for loc, v in zip(ac.formants_hz, vowel.formants_hz)]
+            targets = _consonant_targets(ac, symbols, i, table, schwa)
         edge = min(vowel_tr if is_vowel else cons_tr, 0.35 * d)
         vot = min(ac.get("vot_ms") / 1000.0, 0.45 * d) if manner == "stop" else 0.0
+        aspiration = ac.get("AH")
+        if manner == "stop" and ac.get("AV") == 0.0 and _unaspirated(symbols, i):
+            vot = min(vot, g["unaspirated_vot_ms"] / 1000.0)
+            aspiration = 0.0
         release = e - vot
         hold_end = max(s + edge, release) if manner == "stop" else e - edge
         glide = [ac.settings.get(f"end_F{k + 1}") for k in range(3)] + [None]
@@ -332,6 +388,14 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         zero = ac.get("nasal", g["FNP"]) or g["FNP"]
         nasal_keys.add(s + edge, zero)
         nasal_keys.add(e - edge, zero)
+        high_voice_keys.add(s + edge, ac.get("hf"))
+        stressed = (phone.syllable is not None and phone.syllable < len(timeline.syllables)
+                    and timeline.syllables[phone.syllable].stress > 0)
+        if is_vowel and stressed:  # intrinsic F0 shows mostly in stressed vowels
+            bump = INTRINSIC_F0_HZ.get(phoneset.features(phone.phone).height, 0.0)
+            intrinsic.add(s + edge, bump)
+            intrinsic.add(e - edge, bump)
+        high_voice_keys.add(e - edge, ac.get("hf"))
 
         # source levels (sample rate), edges of a few ms
         src = min(0.006, 0.25 * d)
@@ -361,7 +425,7 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
                 af.add(release + burst_s, 0.0)
                 noisy = True
             af.add(e - 0.0005, 0.0)
-            asp = ac.get("AH")
+            asp = aspiration
             ah.add(s + src, 0.0)
             if asp > 0 and vot > 0.005:
                 ah.add(release, 0.0)
@@ -388,13 +452,17 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     formants = np.stack([formant_keys[k].track(frame_t, defaults[k]) for k in range(4)], axis=1)
     bandwidths = np.stack([bandwidth_keys[k].track(frame_t, schwa.bandwidths_hz[k]) for k in range(4)], axis=1)
     nasal_zero = nasal_keys.track(frame_t, g["FNP"])
+    high_voice = high_voice_keys.track(frame_t, 0.0)
     parallel = np.stack([parallel_keys[k].track(frame_t, _OFF_DB) for k in range(len(PARALLEL_KEYS))], axis=1)
-    f0 = f0_contour(timeline, frame_t)
+    f0 = f0_contour(timeline, frame_t) + _smooth(intrinsic.track(frame_t, 0.0), 4)
+    level = np.interp(sample_t, frame_t, intensity_offset_db(timeline, frame_t, f0)) if n_samples else np.zeros(0)
+    voicing_db = av.track(sample_t, 0.0)
+    voicing_db = np.where(voicing_db > 0.5, np.maximum(voicing_db + level, 1.0), voicing_db)
     return ControlTracks(
         sample_rate=sample_rate, hop=hop, n_samples=n_samples,
         formants_hz=_smooth(formants, smooth), bandwidths_hz=_smooth(bandwidths, smooth),
-        nasal_zero_hz=_smooth(nasal_zero, smooth), parallel_db=_smooth(parallel, 2), f0_hz=f0,
-        voicing_db=av.track(sample_t, 0.0), aspiration_db=ah.track(sample_t, 0.0),
+        nasal_zero_hz=_smooth(nasal_zero, smooth), high_voice_db=_smooth(high_voice, smooth), parallel_db=_smooth(parallel, 2), f0_hz=f0,
+        voicing_db=voicing_db, aspiration_db=ah.track(sample_t, 0.0),
         frication_db=af.track(sample_t, 0.0),
     )
 
@@ -433,7 +501,7 @@ def peak_normalised(b: np.ndarray, a: np.ndarray, freq_hz: np.ndarray, sample_ra
 
 
 def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
-                         *, chunk_frames: int = 512) -> np.ndarray:
+                         *, chunk_frames: int = 1024) -> np.ndarray:
     """Filter ``x`` [shape=(n,)] by a second-order section whose coefficients change every ``hop`` samples.
 
     ``b``, ``a`` [shape=(n_frames, 3)] (``a[:, 0] == 1``); frame ``k`` covers samples
@@ -464,19 +532,22 @@ def time_varying_section(x: np.ndarray, b: np.ndarray, a: np.ndarray, hop: int,
         x0 = segment[2:].reshape(m, hop)
         x1 = segment[1:-1].reshape(m, hop)
         x2 = segment[:-2].reshape(m, hop)
-        v = (b0 * x0 + b1 * x1 + b2 * x2).T.copy()  # [hop, m], rows contiguous
-        zs = np.empty((hop, m))
-        h1 = np.empty((hop, m))  # response to y[-1] = 1
-        h2 = np.empty((hop, m))  # response to y[-2] = 1
-        z_1 = z_2 = np.zeros(m)
-        p_1, p_2 = np.ones(m), np.zeros(m)
-        q_1, q_2 = np.zeros(m), np.ones(m)
-        for j in range(hop):
-            z = v[j] - a1 * z_1 - a2 * z_2
-            p = -a1 * p_1 - a2 * p_2
-            q = -a1 * q_1 - a2 * q_2
-            zs[j], h1[j], h2[j] = z, p, q
-            z_2, z_1, p_2, p_1, q_2, q_1 = z_1, z, p_1, p, q_1, q
+        # One recursion y[j] = u[j] - a1 y[j-1] - a2 y[j-2] over all frames at once, on two inputs:
+        # the frame's FIR output (-> zero-state response) and a unit impulse (-> impulse response g).
+        drive = np.zeros((hop + 3, 2, m))
+        drive[2:hop + 2, 0] = (b0 * x0 + b1 * x1 + b2 * x2).T
+        drive[2, 1] = 1.0
+        tmp = np.empty((2, m))
+        for j in range(2, hop + 3):
+            np.multiply(a1, drive[j - 1], out=tmp)
+            np.subtract(drive[j], tmp, out=drive[j])
+            np.multiply(a2, drive[j - 2], out=tmp)
+            np.subtract(drive[j], tmp, out=drive[j])
+        zs = drive[2:hop + 2, 0]
+        impulse = drive[2:, 1]  # g[0..hop]
+        # responses to a unit initial state: y[-1] = 1 gives g[j+1]; y[-2] = 1 gives -a2 g[j]
+        h1 = impulse[1:hop + 1]
+        h2 = -a2 * impulse[:hop]
         # state map of each frame: s_next = M s + c, s = (y[-1], y[-2])
         mat = np.empty((m, 2, 2))
         mat[:, 0, 0], mat[:, 0, 1] = h1[-1], h2[-1]
@@ -525,6 +596,10 @@ def glottal_source(f0_hz: np.ndarray, sample_rate: int, rng: np.random.Generator
     t = frac / OPEN_QUOTIENT
     open_phase = t < 1.0
     derivative = np.where(open_phase, 2.0 * t - 3.0 * t * t, 0.0) * (27.0 / 4.0)
+    # shimmer: each glottal period gets its own small random amplitude
+    period = np.floor(phase).astype(np.int64)
+    shimmer = 1.0 + SHIMMER * rng.standard_normal(int(period[-1]) + 1 if n else 1)
+    derivative = derivative * shimmer[period]
     derivative = lfilter([1.0 - TILT_POLE], [1.0, -TILT_POLE], derivative)
     return derivative, open_phase
 
@@ -571,7 +646,8 @@ def synthesise(tracks: ControlTracks, rules: FormantRules | None = None, *, seed
             continue
         b_hi, a_hi = resonator_coefficients(np.array([freq]), np.array([g[bname]]), sr)
         y = lfilter(b_hi[0], a_hi[0], y)
-    cascade = y
+    # lip radiation beyond the glottal derivative: a gentle +6 dB/octave tilt above about 1 kHz
+    cascade = lfilter([1.0, -0.5], [1.0], y)
 
     # parallel frication branch: F2..F4 tracking, two fixed noise resonators, bypass
     source = frication * noise[1]
@@ -587,13 +663,16 @@ def synthesise(tracks: ControlTracks, rules: FormantRules | None = None, *, seed
         b, a = resonator_coefficients(formants[:, k + 1], np.maximum(tracks.bandwidths_hz[:, k + 1], 150.0), sr)
         b = peak_normalised(b, a, formants[:, k + 1], sr)
         parallel += sample_gain[k] * time_varying_section(source, b, a, hop)
-    for k, (fname, bname) in ((3, ("N5", "NB5")), (4, ("N6", "NB6"))):
-        if not np.any(sample_gain[k] * frication):
+    # the fixed resonators N5, N6 take frication (A5, A6) and, at the fixed levels HV5, HV6, the
+    # voicing source: the high-frequency energy of voiced sounds that the cascade's poles roll off
+    voiced = voicing * voice * np.interp(sample_t, frame_t, np.power(10.0, tracks.high_voice_db / 20.0))
+    for k, (fname, bname, hv) in ((3, ("N5", "NB5", "HV5")), (4, ("N6", "NB6", "HV6"))):
+        if g[fname] >= nyquist_cap:
             continue
-        freq = np.array([min(g[fname], nyquist_cap)])
+        freq = np.array([g[fname]])
         b, a = resonator_coefficients(freq, np.array([g[bname]]), sr)
         b = peak_normalised(b, a, freq, sr)
-        parallel += sample_gain[k] * lfilter(b[0], a[0], source)
+        parallel += lfilter(b[0], a[0], sample_gain[k] * source + 10.0 ** (g[hv] / 20.0) * voiced)
     parallel += sample_gain[5] * source * 0.5
 
     out = cascade * 0.5 + parallel * 1.4

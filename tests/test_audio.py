@@ -75,7 +75,8 @@ def formants_by_lpc(samples: np.ndarray, sample_rate: int, start_s: float, end_s
         bws = -np.log(np.abs(roots)) * rate / np.pi
         found = sorted(f for f, b in zip(freqs, bws) if f > 150 and b < 500)
         tracks.append(found[:4] + [np.nan] * (4 - len(found[:4])))
-    return list(np.nanmedian(np.array(tracks), axis=0))
+    tracks = np.array(tracks)
+    return [float(np.median(col[np.isfinite(col)])) if np.isfinite(col).any() else float("nan") for col in tracks.T]
 
 
 def f0_track(samples: np.ndarray, sample_rate: int, step_s: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
@@ -209,6 +210,19 @@ def test_voiceless_stop_release_has_burst_and_aspiration_before_voicing():
     assert _periodicity(release) < 0.5 < 0.75 < _periodicity(voiced)
 
 
+def test_stop_after_s_is_unaspirated_as_in_swedish_sk():
+    def release_level(phones):
+        tl = hand_timeline([("x", 1, [(1, phones)])])
+        x = formant_voice(tl).astype(float)
+        stop = next(p for p in tl.phones if p.phone == "k")
+        # before an unaspirated release the closure is still silent; an aspirated one is noisy here
+        return np.sqrt(np.mean(x[int((stop.end - 0.045) * SR):int((stop.end - 0.02) * SR)] ** 2))
+
+    aspirated = release_level([("a", 200), ("k", 130), ("a", 200)])
+    after_s = release_level([("a", 200), ("s", 120), ("k", 130), ("a", 200)])
+    assert after_s < 0.3 * aspirated
+
+
 @pytest.mark.parametrize("nasal", ["m", "n", "ŋ"])
 def test_nasal_murmur_is_low_frequency_and_weaker_than_the_vowel(nasal):
     tl = hand_timeline([("x", 1, [(1, [("a", 200), (nasal, 150), ("a", 200)])])])
@@ -272,7 +286,8 @@ def test_accent_1_peak_comes_earlier_in_the_stressed_syllable_than_accent_2():
     assert _peaks(_accent_word(1))[0] < _peaks(_accent_word(2))[0]
 
 
-@pytest.mark.parametrize("word, accent, n_peaks", [("lammen", 1, 1), ("armen", 1, 1), ("mamma", 2, 2), ("måla", 2, 2)])
+@pytest.mark.parametrize("word, accent, n_peaks", [("lammen", 1, 1), ("nålen", 1, 1), ("malen", 1, 1),
+                                                    ("mamma", 2, 2), ("måla", 2, 2), ("måne", 2, 2)])
 def test_accents_of_real_words_through_front_end_and_timing(word, accent, n_peaks):
     from synth.frontend import analyse
     from synth.timing import build_timeline
@@ -282,6 +297,14 @@ def test_accents_of_real_words_through_front_end_and_timing(word, accent, n_peak
     assert len(_peaks(tl)) == n_peaks
 
 
+def test_close_vowel_has_higher_intrinsic_f0_than_open_vowel():
+    medians = {}
+    for vowel in ("iː", "ɑː"):
+        times, f0 = f0_track(formant_voice(sustained(vowel)), SR)
+        medians[vowel] = np.nanmedian(f0[(times > 0.3) & (times < 0.6)])
+    assert medians["iː"] - medians["ɑː"] > 5
+
+
 def test_phrase_declination_lowers_f0_over_the_phrase():
     word = ("mɑːlan", 1, [(1, [("m", 90), ("ɑː", 230)]), (0, [("l", 80), ("a", 110), ("n", 140)])])
     tl = hand_timeline([word] * 4)
@@ -289,6 +312,15 @@ def test_phrase_declination_lowers_f0_over_the_phrase():
     contour = f0_contour(tl, times)
     assert np.all(np.diff(contour) < 0)
     assert f0_contour(tl, np.array([tl.words[-1].end - 0.01]))[0] < 90
+
+
+def test_voice_grows_softer_over_a_phrase():
+    word = ("mɑːlan", 1, [(1, [("m", 90), ("ɑː", 230)]), (0, [("l", 80), ("a", 110), ("n", 140)])])
+    tl = hand_timeline([word] * 4)
+    x = formant_voice(tl).astype(float)
+    vowels = [p for p in tl.phones if p.phone == "ɑː"]
+    levels = [np.sqrt(np.mean(x[int((p.start + 0.05) * SR):int((p.end - 0.05) * SR)] ** 2)) for p in vowels]
+    assert levels[-1] < 0.8 * levels[0]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -321,6 +353,17 @@ def test_unknown_phone_and_bad_rate_are_rejected():
         formant_voice(sustained("x"))
     with pytest.raises(IntraoralError, match="sample rate"):
         formant_voice(sustained("a"), sample_rate=100)
+
+
+def test_gaps_between_phones_are_silent():
+    tl = Timeline([TimedPhone("a", 0.1, 0.3), TimedPhone("a", 0.5, 0.7)])
+    x = formant_voice(tl).astype(float)
+
+    def rms(a, b):
+        return np.sqrt(np.mean(x[int(a * SR):int(b * SR)] ** 2))
+
+    assert rms(0.0, 0.09) == 0.0
+    assert rms(0.33, 0.47) < 0.001 * rms(0.15, 0.25)
 
 
 def test_empty_timeline_gives_no_samples():
@@ -375,6 +418,19 @@ def test_offglide_moves_the_long_vowel_towards_its_end_value():
     assert late < middle - 25
 
 
+def test_short_vowel_undershoots_towards_its_consonants():
+    def f2_at_middle(ms):
+        tl = hand_timeline([("x", 1, [(1, [("t", 100), ("ʊ", ms), ("t", 100)])])])
+        tracks = control_tracks(tl, SR)
+        vowel = tl.phones[2]
+        middle = np.argmin(np.abs(tracks.frame_times_s - (vowel.start + vowel.end) / 2))
+        return tracks.formants_hz[middle, 1]
+
+    target = load_formant_rules().phones["ʊ"].formants_hz[1]
+    assert abs(f2_at_middle(300) - target) < 20
+    assert f2_at_middle(50) > target + 100  # pulled up towards the dental locus
+
+
 def test_shipped_rule_file_covers_every_phone():
     rules = load_formant_rules()
     assert set(rules.phones) == set(phoneset.phone_table())
@@ -414,6 +470,16 @@ def test_write_then_read_round_trip(tmp_path, suffix):
     assert rate == SR and len(y) == len(x)
     assert np.max(np.abs(y - x)) < 2.0 / 32768
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
+
+
+def test_stereo_file_is_read_as_mono(tmp_path):
+    import soundfile
+
+    left = np.linspace(-0.5, 0.5, 1000)
+    soundfile.write(str(tmp_path / "stereo.wav"), np.stack([left, np.zeros(1000)], axis=1), 16000)
+    samples, rate = read_audio(tmp_path / "stereo.wav")
+    assert rate == 16000 and samples.shape == (1000,) and samples.dtype == np.float32
+    assert np.allclose(samples, left / 2, atol=1e-4)
 
 
 def test_unreadable_audio_names_the_file(tmp_path):
