@@ -197,9 +197,8 @@ def test_tuned_targets_match_the_natural_pattern_within_25_percent(shipped, shar
     assert errors <= 0.25 * 62, errors
 
 
-@pytest.mark.xfail(strict=False, reason="the /iː/ targets (not tuned here: no natural pattern) give no palate "
-                   "contact on the shipped model; see the fit helper's report")
 def test_long_i_touches_laterally_without_central_closure(shipped):
+    """/iː/ is not tuned here (no natural pattern); its rule targets must still give the class."""
     layout, contacts = shipped
     assert contact_class_ok("iː", contacts["iː"][None], layout)[0]
 
