@@ -119,3 +119,32 @@ def test_cli_bad_corpus_one_line_exit_2(tmp_path):
     assert "corpus.npz" in done.stderr and "activations" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def model_activations(n: int, seed: int = 7) -> np.ndarray:
+    """Mutually orthogonal activation columns within the shipped model's ranges (JH >= 0, TA <= 0.18)."""
+    rng = np.random.default_rng(seed)
+    jh = 0.5 + 0.4 * rng.random(n)                       # positive: the model's jaw does not close past 0
+    q, _ = np.linalg.qr(np.column_stack([jh, rng.normal(size=(n, 5))]))
+    columns = [jh / jh.max()]
+    for g in range(1, 6):
+        c = q[:, g]
+        high = 0.18 if PARAMETERS[g] == "TA" else 1.0
+        columns.append(c * min(high / c.max(), 1.0 / -c.min()))
+    return np.column_stack(columns)
+
+
+def test_weights_of_the_shipped_model_recovered_from_its_own_deformations(tmp_path):
+    model_module = pytest.importorskip("synth.model")
+    model = model_module.load_model()
+    activations = model_activations(50)
+    shapes = model_module.deform(model, activations).vertices
+    result = ordered_lca(shapes, activations, model.directions, model.rest_vertices)
+    assert np.max(np.abs(result.weights - model.weights)) < 1e-6
+    corpus = tmp_path / "corpus.npz"                     # no reference/directions: taken from the model
+    np.savez(corpus, shapes=shapes, activations=activations)
+    out = tmp_path / "w.npz"
+    done = run_cli("fit", "lca", str(corpus), "-o", str(out))
+    assert done.returncode == 0, done.stderr
+    with np.load(out) as data:
+        assert np.max(np.abs(data["weights"] - model.weights)) < 1e-6
