@@ -209,12 +209,24 @@ def _write_frames_atomically(path, frames, fps, samples, rate, bar, encoder: str
     return n
 
 
-class _ProcessSink:
-    """Frames piped to a child ``python -m render.video --encode`` that owns the :class:`_Muxer`.
+_SLOTS = 8
+"""Frames in flight between this process and the encoder process."""
 
-    The pipe carries the audio samples (float32) first, then raw RGB frames; end of input ends the
-    video. The child's stderr goes to a temporary file (no pipe to fill up) and is reported when it
-    fails.
+
+def _shared_folder() -> str:
+    """A RAM-backed folder for the frame slots when there is one (Linux ``/dev/shm``)."""
+    import tempfile
+
+    return "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else tempfile.gettempdir()
+
+
+class _ProcessSink:
+    """Frames handed to a child ``python -m render.video --encode`` that owns the :class:`_Muxer`.
+
+    Pixels travel through a memory-mapped file of :data:`_SLOTS` frame slots (after the audio
+    samples); the child's stdin carries the index of each filled slot (one byte, end of input ends
+    the video) and its stdout returns each slot once encoded. The child's stderr goes to a
+    temporary file (no pipe to fill up) and its last line is reported when it fails.
     """
 
     def __init__(self, path: str, width: int, height: int, fps, audio: np.ndarray | None, sample_rate: int):
@@ -223,24 +235,35 @@ class _ProcessSink:
         import tempfile
         from pathlib import Path
 
+        self.child = None
         self.errors = tempfile.TemporaryFile()
         audio = np.zeros(0, np.float32) if audio is None else np.ascontiguousarray(audio, dtype=np.float32)
-        fps = Fraction(fps)
-        params = {"path": path, "width": width, "height": height, "fps": [fps.numerator, fps.denominator],
-                  "sample_rate": sample_rate, "audio_samples": int(len(audio)), "silent": audio is None}
-        root = str(Path(__file__).resolve().parents[1])
-        env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-        self.child = subprocess.Popen([sys.executable, "-m", "render.video", "--encode", json.dumps(params)],
-                                      stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self.errors,
-                                      env=env)
-        self.frames_written = 0
-        self._write(memoryview(audio).cast("B"))
-
-    def _write(self, data) -> None:
+        frame_bytes = width * height * 3
+        audio_bytes = -(-audio.nbytes // 4096) * 4096  # frames start on a page boundary
+        fd, self.slots_path = tempfile.mkstemp(prefix=".intraoral-frames-", dir=_shared_folder())
         try:
-            self.child.stdin.write(data)
-        except (BrokenPipeError, OSError):
-            self._fail()
+            os.ftruncate(fd, audio_bytes + _SLOTS * frame_bytes)
+        finally:
+            os.close(fd)
+        try:
+            if len(audio):
+                np.memmap(self.slots_path, dtype=np.float32, mode="r+", shape=(len(audio),))[:] = audio
+            self.slots = np.memmap(self.slots_path, dtype=np.uint8, mode="r+", offset=audio_bytes,
+                                   shape=(_SLOTS, height, width, 3))
+            fps = Fraction(fps)
+            params = {"path": path, "width": width, "height": height, "fps": [fps.numerator, fps.denominator],
+                      "sample_rate": sample_rate, "audio_samples": int(len(audio)), "slots": self.slots_path,
+                      "frames_offset": audio_bytes}
+            root = str(Path(__file__).resolve().parents[1])
+            env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+            self.child = subprocess.Popen([sys.executable, "-m", "render.video", "--encode", json.dumps(params)],
+                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.errors,
+                                          env=env, bufsize=0)
+        except BaseException:
+            self._cleanup()
+            raise
+        self.free = list(range(_SLOTS))
+        self.frames_written = 0
 
     def _fail(self):
         self.child.wait()
@@ -250,53 +273,72 @@ class _ProcessSink:
         raise RuntimeError(f"the video encoder process failed: {detail}")
 
     def add_frame(self, rgb: np.ndarray) -> None:
-        self._write(memoryview(np.ascontiguousarray(rgb)).cast("B"))
+        if not self.free:  # wait until the child has encoded some slot
+            returned = self.child.stdout.read(_SLOTS)
+            if not returned:
+                self._fail()
+            self.free.extend(returned)
+        index = self.free.pop()
+        self.slots[index] = rgb
+        try:
+            self.child.stdin.write(bytes((index,)))
+        except (BrokenPipeError, OSError):
+            self._fail()
         self.frames_written += 1
 
     def finish(self) -> None:
         try:
-            self.child.stdin.close()
-        except (BrokenPipeError, OSError):
-            pass
-        if self.child.wait() != 0:
-            self._fail()
-        self.errors.close()
+            try:
+                self.child.stdin.close()
+            except (BrokenPipeError, OSError):
+                pass
+            self.child.stdout.read()  # drain the returned slots until the child exits
+            if self.child.wait() != 0:
+                self._fail()
+        finally:
+            self._cleanup()
 
     def abort(self) -> None:
-        if self.child.poll() is None:
-            self.child.kill()
-        self.child.wait()
+        if self.child is not None:
+            if self.child.poll() is None:
+                self.child.kill()
+            self.child.wait()
+        self._cleanup()
+
+    def _cleanup(self) -> None:
+        self.slots = None
+        try:
+            os.unlink(self.slots_path)
+        except OSError:
+            pass
         self.errors.close()
 
 
 def _encoder_child(params_json: str) -> int:
-    """``python -m render.video --encode PARAMS``: read audio then frames on stdin, write the MP4."""
+    """``python -m render.video --encode PARAMS``: encode the frame slots named on stdin, in order,
+    returning each slot's index on stdout; end of stdin finishes the MP4."""
     import json
 
     params = json.loads(params_json)
     width, height = int(params["width"]), int(params["height"])
-    stdin = sys.stdin.buffer
-    audio_bytes = stdin.read(4 * int(params["audio_samples"]))
-    audio = np.frombuffer(audio_bytes, dtype=np.float32) if params["audio_samples"] else None
-    muxer = _Muxer(params["path"], width, height, Fraction(*params["fps"]), audio, int(params["sample_rate"]))
-    frame = bytearray(width * height * 3)
-    view = memoryview(frame)
+    n_audio = int(params["audio_samples"])
+    audio = np.array(np.memmap(params["slots"], dtype=np.float32, mode="r", shape=(n_audio,))) if n_audio else None
+    slots = np.memmap(params["slots"], dtype=np.uint8, mode="r", offset=int(params["frames_offset"]),
+                      shape=(_SLOTS, height, width, 3))
+    muxer = None
     try:
+        muxer = _Muxer(params["path"], width, height, Fraction(*params["fps"]), audio, int(params["sample_rate"]))
         while True:
-            got = 0
-            while got < len(frame):
-                n = stdin.readinto(view[got:])
-                if not n:
-                    break
-                got += n
-            if got == 0:
+            indices = os.read(0, _SLOTS)  # stdin: the filled slots
+            if not indices:
                 break
-            if got < len(frame):
-                raise ValueError(f"a partial frame of {got} bytes at the end of the input")
-            muxer.add_frame(np.frombuffer(frame, dtype=np.uint8).reshape(height, width, 3))
+            for index in indices:
+                muxer.add_frame(slots[index])  # PyAV copies the pixels into its own frame
+                os.write(1, bytes((index,)))  # stdout: this slot is free again
         muxer.finish()
     except BaseException as exc:
-        muxer.abort()
+        if muxer is not None:
+            muxer.abort()
         print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     return 0
