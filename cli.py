@@ -464,34 +464,20 @@ def register_render(sub, parent) -> None:
 
 def run_render(args) -> int:
     from synth import pipeline
+    from synth.audio import read_audio
     from synth.formats import read_trajectories
 
     check_video_arguments(args)  # options, output path and EGL, before any work
     trajectories = read_trajectories(args.trajectories)
     audio = sample_rate = None
     if args.audio is not None:
-        audio, sample_rate = _read_audio_file(args.audio)
+        audio, sample_rate = read_audio(args.audio)
         pipeline.check_audio_matches_timing(len(audio) / float(sample_rate),
                                             trajectories.n_frames / pipeline.FRAME_RATE_HZ)
     result = pipeline.result_from_trajectories(trajectories, audio, sample_rate, model=args.model)
     result.write_video(args.output, **video_options(args))
     info(args, f"wrote {args.output} ({result.duration_s:.2f} s)")
     return 0
-
-
-def _read_audio_file(path):
-    """(samples, rate) of a WAV/FLAC file, through synth.audio when it is there."""
-    try:
-        from synth.audio import read_audio
-    except ImportError:  # the audio stage not merged: read it directly
-        import soundfile
-
-        try:
-            samples, rate = soundfile.read(str(path), dtype="float32", always_2d=False)
-        except (OSError, RuntimeError) as exc:
-            raise IntraoralError(f"{path}: cannot read audio: {exc}") from None
-        return (samples.mean(axis=1) if samples.ndim == 2 else samples), int(rate)
-    return read_audio(path)
 
 
 def run_still(args) -> int:
@@ -516,8 +502,12 @@ def run_still(args) -> int:
         result = pipeline.result_from_trajectories(read_trajectories(args.trajectories), model=args.model)
     elif text is None:
         raise IntraoralError("no input: pass TEXT, '-', --text-file FILE or --trajectories FILE")
-    else:
-        result = pipeline.synthesise(text, user_lexicons=args.lexicon, model=args.model)
+    else:  # the same timeline as `synth` makes for this text; no audio is needed for a picture
+        from synth.frontend import analyse
+        from synth.timing import build_timeline
+
+        timeline = build_timeline(analyse(text, user_lexicons=args.lexicon))
+        result = pipeline.result_from_timeline(timeline, model=args.model)
     duration = result.duration_s
     if not 0.0 <= args.at <= duration:
         raise IntraoralError(f"--at {args.at:g}: outside the utterance, which lasts {duration:.3f} s")

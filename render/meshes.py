@@ -171,7 +171,7 @@ class MidsagittalSection:
         return p
 
 
-def profile_band(grid_x, grid_y, grid_z, *, upward: bool, thickness_mm: float, y_mm: float = 0.1,
+def profile_band(grid_x, grid_y, grid_z, *, upward: bool, thickness_mm: float, y_mm: float = 0.02,
                  x_range: tuple[float, float] | None = None):
     """A flat band in the midsagittal plane along a height field's midline profile (the cut face
     of the palate bone or the front of the mandible in the sagittal view).

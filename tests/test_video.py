@@ -347,3 +347,21 @@ def test_outputs_get_the_usual_file_permissions(tmp_path):
         os.umask(umask)
     for name in ("a.mp4", "a.png"):
         assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
+
+
+def test_cli_render_refuses_audio_of_another_length(tmp_path, trajectory_csv):
+    _needs_pipeline()
+    import soundfile
+
+    wav, out = tmp_path / "long.wav", tmp_path / "x.mp4"
+    soundfile.write(str(wav), np.zeros(16000 * 3, dtype=np.float32), 16000)  # 3 s against 0.6 s
+    one_line_error(run_cli("render", str(trajectory_csv), "--audio", str(wav), "-o", str(out)), "differ")
+    assert not out.exists()
+
+
+def test_cli_render_bad_trajectory_file(tmp_path):
+    _needs_pipeline()
+    bad, out = tmp_path / "bad.csv", tmp_path / "x.mp4"
+    bad.write_text("time,JH,TB\n0.0,0.1,0.2\n", encoding="utf-8")
+    one_line_error(run_cli("render", str(bad), "-o", str(out)), "bad.csv")
+    assert not out.exists()

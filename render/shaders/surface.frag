@@ -37,7 +37,7 @@ void main() {
     vec3 half_vector = normalize(u_key_direction + view);
     float highlight = pow(max(dot(normal, half_vector), 0.0), u_shininess) * step(0.0, key);
     float facing = abs(dot(normal, view));
-    float rim = pow(1.0 - facing, 2.0);
+    float rim = (1.0 - facing) * (1.0 - facing);
     vec3 colour = v_colour.rgb * (ambient + 0.75 * key + 0.25 * fill) + u_specular * highlight * vec3(1.0);
     colour += u_rim * rim * 0.35 * vec3(1.0);
     float base_alpha = u_alpha * v_colour.a;
