@@ -341,7 +341,12 @@ class Header:
 
 
 def _match_side(elements: Sequence[Element], stream: Sequence, position: int, step: int) -> bool:
-    """Match context elements outward from ``position``; phone elements skip word boundaries."""
+    """Match context elements outward from ``position``: each element matches the next token.
+
+    A phone element matches only the neighbouring phone in the same word (write ``|`` to reach across
+    a word boundary: ``_ | [vowel]``); ``|`` matches a word boundary, a pause or an utterance edge;
+    ``||`` only a pause or an utterance edge.
+    """
     i = position + step
     n = len(stream)
     for element in elements:
@@ -353,9 +358,8 @@ def _match_side(elements: Sequence[Element], stream: Sequence, position: int, st
                 i += step
                 continue
             return False
-        while 0 <= i < n and stream[i] == WORD_BOUNDARY:
-            i += step
-        if not (0 <= i < n) or _is_phrase_boundary(stream[i]) or not element.matches(stream[i]):
+        if not (0 <= i < n) or stream[i] == WORD_BOUNDARY or _is_phrase_boundary(stream[i]) \
+                or not element.matches(stream[i]):
             return False
         i += step
     return True
@@ -840,11 +844,11 @@ def _cached(parse, name: str, path: str | os.PathLike | None):
         stat = resolved.stat()
     except OSError as exc:
         raise IntraoralError(f"{resolved}: cannot read rule file: {exc.strerror}") from None
-    return _parse_cached(parse, str(resolved), stat.st_mtime_ns, stat.st_size)
+    return _parse_cached(parse, str(resolved), (stat.st_ino, stat.st_mtime_ns, stat.st_ctime_ns, stat.st_size))
 
 
 @lru_cache(maxsize=32)
-def _parse_cached(parse, path: str, _mtime_ns: int, _size: int):
+def _parse_cached(parse, path: str, _version: tuple):
     return parse(Path(path), _read(Path(path)))
 
 
@@ -963,6 +967,7 @@ def rewrite_targets(path: str | os.PathLike | None,
     new_text = "\n".join(lines)
     parse_target_rules(target_path, new_text)
     write_text_atomic(target_path, new_text)
+    _parse_cached.cache_clear()  # even within one timestamp tick, the next load sees the new values
 
 
 def _checked_values(path: Path, phone: str, parameter: str, values) -> str:

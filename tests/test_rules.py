@@ -93,6 +93,12 @@ def test_contexts_features_boundaries_and_conditions_match_as_documented(tmp_pat
     assert names(s, 4) == {"before-back", "word-initial"}  # s before ʊ, first in its word
     assert names(s, 5) == {"phrase-end"}                   # ʊ before the phrase end
     assert names(stream_of("ɑː", "k"), 2) == {"phrase-end"}  # ɑː is long: no after-short
+    # a phone element does not reach across a word boundary; '|' in the context does
+    assert "after-short" not in names(stream_of("a", "|", "k"), 3)
+    assert "before-back" not in names(stream_of("s", "|", "ʊ"), 1)
+    across = parse_duration_rules(path, RULES_TEXT + "rule across s / _ | [back rounded] factor 2\n")
+    assert "across" in {r.ref.name for r in across.factors_for(stream_of("s", "|", "ʊ"), 1)}
+    assert "across" not in {r.ref.name for r in across.factors_for(stream_of("s", "ʊ"), 1)}
     unstressed = [PHRASE_BOUNDARY, slot("a", stress=0), PHRASE_BOUNDARY, slot("a", stress=1)]
     assert names(unstressed, 1) == {"unstressed", "phrase-end"}
     # last matching inherent rule wins: general first, then refinements
@@ -170,3 +176,12 @@ def test_every_parameter_name_is_known_to_the_parser(tmp_path):
     lines = ["phone *"] + [f"  {p} 0.1" for p in PARAMETERS]
     rules = parse_target_rules(tmp_path / "t.rules", "\n".join(lines))
     assert set(rules.blocks[0].targets) == set(PARAMETERS)
+
+
+def test_rapid_rewrites_of_equal_size_are_all_seen(tmp_path):
+    path = tmp_path / "targets.rules"
+    path.write_text(rule_file("targets.rules").read_text(encoding="utf-8"), encoding="utf-8")
+    for value in (0.81, 0.82, 0.83, 0.84):  # same text length each time, written within microseconds
+        rewrite_targets(path, {"s": {"TT": (value, 0.6)}})
+        assert load_target_rules(path).blocks[0] is not None
+        assert target_table(path)["s"]["TT"] == (value, 0.6)
