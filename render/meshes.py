@@ -92,6 +92,30 @@ def disc(segments: int = 20) -> tuple[np.ndarray, np.ndarray]:
     return verts, faces.astype(np.int32)
 
 
+SECTION_SUBDIVISION = 4
+"""Points per gridplane interval on the section's outline (a Catmull-Rom curve through the planes)."""
+
+
+def catmull_rom_matrix(n_points: int, subdivision: int) -> np.ndarray:
+    """Weights [shape=((n_points - 1) * subdivision + 1, n_points)] that turn ``n_points`` control
+    points into a Catmull-Rom curve through them with ``subdivision`` steps per interval (ends
+    clamped). Being linear, it can be applied to any per-point quantity."""
+    rows = []
+    for i in range(n_points - 1):
+        for step in range(subdivision):
+            t = step / subdivision
+            w = np.array([(-t ** 3 + 2 * t ** 2 - t) / 2, (3 * t ** 3 - 5 * t ** 2 + 2) / 2,
+                          (-3 * t ** 3 + 4 * t ** 2 + t) / 2, (t ** 3 - t ** 2) / 2])
+            row = np.zeros(n_points)
+            for offset, weight in zip((-1, 0, 1, 2), w):
+                row[min(max(i + offset, 0), n_points - 1)] += weight
+            rows.append(row)
+    last = np.zeros(n_points)
+    last[-1] = 1.0
+    rows.append(last)
+    return np.array(rows)
+
+
 class MidsagittalSection:
     """The tongue's cut face in the midsagittal plane, for the sagittal cut-away view.
 
@@ -156,8 +180,9 @@ class MidsagittalSection:
             else:  # the floor line from the root's lowest point to the first underside point
                 t = k / first_under
                 bottoms.append((1.0 - t) * tops[0] + t * unders[first_under])
-        combination = np.vstack(tops + bottoms)
-        n = len(order)
+        spline = catmull_rom_matrix(len(order), SECTION_SUBDIVISION)
+        combination = np.vstack([spline @ np.vstack(tops), spline @ np.vstack(bottoms)])
+        n = spline.shape[0]
         faces = []
         for k in range(n - 1):
             faces += [(k, k + 1, n + k + 1), (k, n + k + 1, n + k)]

@@ -337,6 +337,10 @@ class Renderer:
 
         points = (np.asarray(model.palate_vertices) if self.spec.frame_palate_only
                   else framing_points(model, jaw=self.spec.frame_jaw))
+        if self.spec.clip_plane is not None:  # what is cut away need not fit in the picture
+            plane = np.asarray(self.spec.clip_plane, dtype=np.float64)
+            kept = points @ plane[:3] + plane[3] >= 0.0
+            points = points[kept] if kept.any() else points
         self.camera = fit_camera(points, self.spec, self.width / self.height)
         self._surface = load_program(ctx, "surface")
         ctx.enable_direct(GL_CLIP_DISTANCE0)
