@@ -365,3 +365,40 @@ def test_cli_render_bad_trajectory_file(tmp_path):
     bad.write_text("time,JH,TB\n0.0,0.1,0.2\n", encoding="utf-8")
     one_line_error(run_cli("render", str(bad), "-o", str(out)), "bad.csv")
     assert not out.exists()
+
+
+def _run_with_terminal_stderr(*args):
+    """Run the CLI with stderr on a pseudo-terminal; return (exit status, what the terminal got)."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    main_fd, child_fd = pty.openpty()
+    fcntl.ioctl(child_fd, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a sized terminal
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    process = subprocess.Popen([sys.executable, "-m", "cli", *args], stdout=subprocess.DEVNULL, stderr=child_fd,
+                               env=env)
+    os.close(child_fd)
+    chunks = []
+    while True:
+        try:
+            data = os.read(main_fd, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(main_fd)
+    return process.wait(timeout=300), b"".join(chunks).decode("utf-8", "replace")
+
+
+def test_progress_bar_on_a_terminal_and_silence_with_quiet(tmp_path, trajectory_csv):
+    _needs_pipeline()
+    status, terminal = _run_with_terminal_stderr("render", str(trajectory_csv), "-o", str(tmp_path / "a.mp4"),
+                                                 "--size", "64x48", "--fps", "25", "--no-msaa")
+    assert status == 0, terminal
+    assert "frame" in terminal and "%" in terminal  # tqdm's bar: "video: 100%|...| 15/15 [..., frame/s]"
+    status, terminal = _run_with_terminal_stderr("render", str(trajectory_csv), "-o", str(tmp_path / "b.mp4"),
+                                                 "--size", "64x48", "--fps", "25", "--no-msaa", "--quiet")
+    assert status == 0 and terminal == ""
