@@ -521,15 +521,17 @@ class Renderer:
                 self._electrodes["lit"].write(lit.tobytes())
                 self._electrodes["vao"].render(instances=self._n_electrodes)
         else:
-            self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
-                               section=cut)
+            # Nearest first: the flat cut faces in the midsagittal plane hide most of the tongue's
+            # far half, whose fragments the depth test then rejects before shading.
+            for band, follows_jaw in self._bands:
+                self._draw_surface(band, jaw if follows_jaw else identity, alpha=1.0, rim=0.0, specular=0.0,
+                                   shininess=8.0, section=False)
             if self._section is not None:
                 self._section_mesh.update(self._section.points(vertices))
                 self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
                                    shininess=8.0, section=False)
-            for band, follows_jaw in self._bands:
-                self._draw_surface(band, jaw if follows_jaw else identity, alpha=1.0, rim=0.0, specular=0.0,
-                                   shininess=8.0, section=False)
+            self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
+                               section=cut)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
