@@ -116,6 +116,11 @@ def main() -> None:
     line("whole video", whole_wall, whole_cpu)
     verdict = "meets" if args.seconds / whole_wall >= 2.0 else "misses"
     print(f"  real-time factor of the whole video: {args.seconds / whole_wall:.2f}x ({verdict} the 2x target)")
+    cores = os.cpu_count() or 1
+    bound = whole_cpu / cores
+    print(f"  CPU per video frame: {whole_cpu / n_frames * 1000:.1f} ms (render {render_cpu / n_frames * 1000:.1f}, "
+          f"encode {encode_cpu / n_frames * 1000:.1f}); on an idle machine the whole video needs at least "
+          f"{bound:.2f} s ({args.seconds / bound:.2f}x real time at best with {cores} CPUs busy)")
 
 
 if __name__ == "__main__":
