@@ -374,6 +374,8 @@ class Renderer:
         plane = self.spec.clip_plane or (0.0, 0.0, 0.0, 1.0)
         prog["u_clip_plane"].value = tuple(float(c) for c in plane)
         prog["u_section_colour"].value = TONGUE_SECTION
+        luminance = float(np.dot(self.background, (0.2126, 0.7152, 0.0722)))
+        prog["u_rim_colour"].value = (1.0, 1.0, 1.0) if luminance < 0.5 else (-0.9, -0.9, -0.9)
 
     def _section_bands(self) -> list:
         """The hard palate's cut face for the sagittal view: a band of bone and mucosa above the

@@ -7,6 +7,7 @@ uniform vec3 u_key_direction;   // towards the key light, unit
 uniform vec3 u_fill_direction;  // towards the fill light, unit
 uniform float u_alpha;          // base opacity
 uniform float u_rim;            // how much the silhouette rim adds to opacity and brightness
+uniform vec3 u_rim_colour;      // light on dark backgrounds, dark on light ones
 uniform float u_specular;       // specular strength
 uniform float u_shininess;
 uniform vec3 u_section_colour;  // colour of the cut surface (back faces)
@@ -39,7 +40,7 @@ void main() {
     float facing = abs(dot(normal, view));
     float rim = (1.0 - facing) * (1.0 - facing);
     vec3 colour = v_colour.rgb * (ambient + 0.75 * key + 0.25 * fill) + u_specular * highlight * vec3(1.0);
-    colour += u_rim * rim * 0.35 * vec3(1.0);
+    colour += u_rim * rim * 0.35 * u_rim_colour;
     float base_alpha = u_alpha * v_colour.a;
     float alpha = clamp(base_alpha + u_rim * rim * (1.0 - base_alpha), 0.0, 1.0);
     f_colour = vec4(colour, alpha);
