@@ -318,7 +318,10 @@ def _encoder_child(params_json: str) -> int:
     """``python -m render.video --encode PARAMS``: encode the frame slots named on stdin, in order,
     returning each slot's index on stdout; end of stdin finishes the MP4."""
     import json
+    import signal
 
+    # Ctrl-C reaches the whole process group; the parent decides (it kills this process on abort).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     params = json.loads(params_json)
     width, height = int(params["width"]), int(params["height"])
     n_audio = int(params["audio_samples"])

@@ -402,3 +402,40 @@ def test_progress_bar_on_a_terminal_and_silence_with_quiet(tmp_path, trajectory_
     status, terminal = _run_with_terminal_stderr("render", str(trajectory_csv), "-o", str(tmp_path / "b.mp4"),
                                                  "--size", "64x48", "--fps", "25", "--no-msaa", "--quiet")
     assert status == 0 and terminal == ""
+
+
+def test_ctrl_c_during_a_long_render_leaves_nothing(tmp_path):
+    """SIGINT to the CLI's process group mid-video (encoder process running): exit 130, no MP4, no
+    temporary or shared-memory slot files."""
+    _needs_pipeline()
+    import signal
+    import time
+
+    from synth.formats import write_trajectories
+    from synth.types import Trajectories
+
+    n = 800  # 8 s: 400 frames at 50 fps, encoded in a child process
+    values = np.zeros((n, 6))
+    values[:, 0] = 0.4 + 0.4 * np.sin(np.arange(n) / 20.0)
+    source = tmp_path / "src"
+    source.mkdir()
+    write_trajectories(Trajectories(times_s=np.arange(n) / 100.0, values=values), source / "long.csv")
+    folder = tmp_path / "out"
+    folder.mkdir()
+    out = folder / "long.mp4"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    slots_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
+    process = subprocess.Popen([sys.executable, "-m", "cli", "render", str(source / "long.csv"), "-o", str(out),
+                                "--size", "320x240", "-q"], stderr=subprocess.PIPE, text=True, env=env,
+                               start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not any(folder.iterdir()) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)  # until the temporary MP4 exists: the video is being written
+    time.sleep(0.5)
+    os.killpg(process.pid, signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert "interrupted" in err
+    assert list(folder.iterdir()) == []
+    if os.path.isdir("/dev/shm"):
+        assert not {name for name in set(os.listdir("/dev/shm")) - slots_before if name.startswith(".intraoral")}
