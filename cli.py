@@ -684,6 +684,8 @@ def register_synth(sub, parent) -> None:
     p.add_argument("--audio", metavar="FILE", help="audio (WAV/FLAC) to go with --timing")
     p.add_argument("--voice", choices=("formant", "espeak"), default="formant", help="voice for text input")
     p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast)")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files (durations.rules, "
+                   "targets.rules, lags.rules, formants.rules); each file found there replaces the shipped one")
     p.add_argument("-o", "--output", metavar="FILE.mp4", required=True)
     add_video_arguments(p)
     p.set_defaults(run=run_synth)
@@ -707,6 +709,7 @@ def run_synth(args) -> int:
     from synth import pipeline
 
     text = read_text_argument(args)
+    use_rules_folder(args)
     check_video_arguments(args)
     if args.timing is not None:
         if text is not None:
