@@ -433,6 +433,8 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--vowel", default="a", help="context vowel of the /VCV/ unit (default a)")
     p.add_argument("--no-classes", action="store_true",
                    help="minimise the electrode error alone, without keeping each phone's contact class")
+    p.add_argument("--no-seek", action="store_true",
+                   help="never re-centre on the nearest class-keeping articulation when the class is out of reach")
     p.add_argument("--rounds", type=int, default=1,
                    help="repeat the +-0.4 search around the previous result up to N times (default 1, the paper's)")
     p.add_argument("--quick", action="store_true",
@@ -509,7 +511,8 @@ def register_audio(sub, parent) -> None:
     p.add_argument("--voice", choices=("formant", "espeak"), default="formant",
                    help="formant: the built-in Klatt-style voice (default); espeak: espeak-ng's own voice")
     p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast; default 1)")
-    p.add_argument("--rules", metavar="DIR", help="folder with alternative timing rule files (as for 'timeline')")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files: durations.rules (as for "
+                   "'timeline') and formants.rules; each file found there replaces the shipped one")
     p.add_argument("--sample-rate", type=int, default=None, metavar="HZ",
                    help="output sample rate in Hz (default 22050 for the formant voice, espeak's own for espeak)")
     p.set_defaults(run=run_audio)
@@ -594,34 +597,20 @@ def register_render(sub, parent) -> None:
 
 def run_render(args) -> int:
     from synth import pipeline
+    from synth.audio import read_audio
     from synth.formats import read_trajectories
 
     check_video_arguments(args)  # options, output path and EGL, before any work
     trajectories = read_trajectories(args.trajectories)
     audio = sample_rate = None
     if args.audio is not None:
-        audio, sample_rate = _read_audio_file(args.audio)
+        audio, sample_rate = read_audio(args.audio)
         pipeline.check_audio_matches_timing(len(audio) / float(sample_rate),
                                             trajectories.n_frames / pipeline.FRAME_RATE_HZ)
     result = pipeline.result_from_trajectories(trajectories, audio, sample_rate, model=args.model)
     result.write_video(args.output, **video_options(args))
     info(args, f"wrote {args.output} ({result.duration_s:.2f} s)")
     return 0
-
-
-def _read_audio_file(path):
-    """(samples, rate) of a WAV/FLAC file, through synth.audio when it is there."""
-    try:
-        from synth.audio import read_audio
-    except ImportError:  # the audio stage not merged: read it directly
-        import soundfile
-
-        try:
-            samples, rate = soundfile.read(str(path), dtype="float32", always_2d=False)
-        except (OSError, RuntimeError) as exc:
-            raise IntraoralError(f"{path}: cannot read audio: {exc}") from None
-        return (samples.mean(axis=1) if samples.ndim == 2 else samples), int(rate)
-    return read_audio(path)
 
 
 def run_still(args) -> int:
@@ -646,8 +635,12 @@ def run_still(args) -> int:
         result = pipeline.result_from_trajectories(read_trajectories(args.trajectories), model=args.model)
     elif text is None:
         raise IntraoralError("no input: pass TEXT, '-', --text-file FILE or --trajectories FILE")
-    else:
-        result = pipeline.synthesise(text, user_lexicons=args.lexicon, model=args.model)
+    else:  # the same timeline as `synth` makes for this text; no audio is needed for a picture
+        from synth.frontend import analyse
+        from synth.timing import build_timeline
+
+        timeline = build_timeline(analyse(text, user_lexicons=args.lexicon))
+        result = pipeline.result_from_timeline(timeline, model=args.model)
     duration = result.duration_s
     if not 0.0 <= args.at <= duration:
         raise IntraoralError(f"--at {args.at:g}: outside the utterance, which lasts {duration:.3f} s")
@@ -691,6 +684,8 @@ def register_synth(sub, parent) -> None:
     p.add_argument("--audio", metavar="FILE", help="audio (WAV/FLAC) to go with --timing")
     p.add_argument("--voice", choices=("formant", "espeak"), default="formant", help="voice for text input")
     p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast)")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files (durations.rules, "
+                   "targets.rules, lags.rules, formants.rules); each file found there replaces the shipped one")
     p.add_argument("-o", "--output", metavar="FILE.mp4", required=True)
     add_video_arguments(p)
     p.set_defaults(run=run_synth)
@@ -714,6 +709,7 @@ def run_synth(args) -> int:
     from synth import pipeline
 
     text = read_text_argument(args)
+    use_rules_folder(args)
     check_video_arguments(args)
     if args.timing is not None:
         if text is not None:

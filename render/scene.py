@@ -42,9 +42,9 @@ DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
 # Colours (RGB 0..1) and opacities of the tissues.
 TONGUE_RGBA = (0.84, 0.38, 0.40, 1.0)
 TONGUE_SECTION = (0.66, 0.22, 0.26)
-PALATE_RGBA = (0.93, 0.64, 0.64, 0.26)
-TEETH_RGBA = (0.90, 0.87, 0.78, 0.62)
-JAW_RGBA = (0.82, 0.76, 0.68, 0.12)
+PALATE_RGBA = (0.93, 0.64, 0.64, 0.32)
+TEETH_RGBA = (0.92, 0.89, 0.80, 0.75)
+JAW_RGBA = (0.82, 0.76, 0.68, 0.20)
 PALATE_SECTION = (0.90, 0.72, 0.68)
 ELECTRODE_OFF = (0.42, 0.44, 0.48)
 ELECTRODE_ON = (1.00, 0.72, 0.10)
@@ -337,6 +337,10 @@ class Renderer:
 
         points = (np.asarray(model.palate_vertices) if self.spec.frame_palate_only
                   else framing_points(model, jaw=self.spec.frame_jaw))
+        if self.spec.clip_plane is not None:  # what is cut away need not fit in the picture
+            plane = np.asarray(self.spec.clip_plane, dtype=np.float64)
+            kept = points @ plane[:3] + plane[3] >= 0.0
+            points = points[kept] if kept.any() else points
         self.camera = fit_camera(points, self.spec, self.width / self.height)
         self._surface = load_program(ctx, "surface")
         ctx.enable_direct(GL_CLIP_DISTANCE0)
@@ -370,6 +374,8 @@ class Renderer:
         plane = self.spec.clip_plane or (0.0, 0.0, 0.0, 1.0)
         prog["u_clip_plane"].value = tuple(float(c) for c in plane)
         prog["u_section_colour"].value = TONGUE_SECTION
+        luminance = float(np.dot(self.background, (0.2126, 0.7152, 0.0722)))
+        prog["u_rim_colour"].value = (1.0, 1.0, 1.0) if luminance < 0.5 else (-0.9, -0.9, -0.9)
 
     def _section_bands(self) -> list:
         """The hard palate's cut face for the sagittal view: a band of bone and mucosa above the
@@ -517,15 +523,17 @@ class Renderer:
                 self._electrodes["lit"].write(lit.tobytes())
                 self._electrodes["vao"].render(instances=self._n_electrodes)
         else:
-            self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
-                               section=cut)
+            # Nearest first: the flat cut faces in the midsagittal plane hide most of the tongue's
+            # far half, whose fragments the depth test then rejects before shading.
+            for band, follows_jaw in self._bands:
+                self._draw_surface(band, jaw if follows_jaw else identity, alpha=1.0, rim=0.0, specular=0.0,
+                                   shininess=8.0, section=False)
             if self._section is not None:
                 self._section_mesh.update(self._section.points(vertices))
                 self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
                                    shininess=8.0, section=False)
-            for band, follows_jaw in self._bands:
-                self._draw_surface(band, jaw if follows_jaw else identity, alpha=1.0, rim=0.0, specular=0.0,
-                                   shininess=8.0, section=False)
+            self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
+                               section=cut)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)

@@ -347,3 +347,95 @@ def test_outputs_get_the_usual_file_permissions(tmp_path):
         os.umask(umask)
     for name in ("a.mp4", "a.png"):
         assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
+
+
+def test_cli_render_refuses_audio_of_another_length(tmp_path, trajectory_csv):
+    _needs_pipeline()
+    import soundfile
+
+    wav, out = tmp_path / "long.wav", tmp_path / "x.mp4"
+    soundfile.write(str(wav), np.zeros(16000 * 3, dtype=np.float32), 16000)  # 3 s against 0.6 s
+    one_line_error(run_cli("render", str(trajectory_csv), "--audio", str(wav), "-o", str(out)), "differ")
+    assert not out.exists()
+
+
+def test_cli_render_bad_trajectory_file(tmp_path):
+    _needs_pipeline()
+    bad, out = tmp_path / "bad.csv", tmp_path / "x.mp4"
+    bad.write_text("time,JH,TB\n0.0,0.1,0.2\n", encoding="utf-8")
+    one_line_error(run_cli("render", str(bad), "-o", str(out)), "bad.csv")
+    assert not out.exists()
+
+
+def _run_with_terminal_stderr(*args):
+    """Run the CLI with stderr on a pseudo-terminal; return (exit status, what the terminal got)."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    main_fd, child_fd = pty.openpty()
+    fcntl.ioctl(child_fd, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a sized terminal
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    process = subprocess.Popen([sys.executable, "-m", "cli", *args], stdout=subprocess.DEVNULL, stderr=child_fd,
+                               env=env)
+    os.close(child_fd)
+    chunks = []
+    while True:
+        try:
+            data = os.read(main_fd, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(main_fd)
+    return process.wait(timeout=300), b"".join(chunks).decode("utf-8", "replace")
+
+
+def test_progress_bar_on_a_terminal_and_silence_with_quiet(tmp_path, trajectory_csv):
+    _needs_pipeline()
+    status, terminal = _run_with_terminal_stderr("render", str(trajectory_csv), "-o", str(tmp_path / "a.mp4"),
+                                                 "--size", "64x48", "--fps", "25", "--no-msaa")
+    assert status == 0, terminal
+    assert "frame" in terminal and "%" in terminal  # tqdm's bar: "video: 100%|...| 15/15 [..., frame/s]"
+    status, terminal = _run_with_terminal_stderr("render", str(trajectory_csv), "-o", str(tmp_path / "b.mp4"),
+                                                 "--size", "64x48", "--fps", "25", "--no-msaa", "--quiet")
+    assert status == 0 and terminal == ""
+
+
+def test_ctrl_c_during_a_long_render_leaves_nothing(tmp_path):
+    """SIGINT to the CLI's process group mid-video (encoder process running): exit 130, no MP4, no
+    temporary or shared-memory slot files."""
+    _needs_pipeline()
+    import signal
+    import time
+
+    from synth.formats import write_trajectories
+    from synth.types import Trajectories
+
+    n = 800  # 8 s: 400 frames at 50 fps, encoded in a child process
+    values = np.zeros((n, 6))
+    values[:, 0] = 0.4 + 0.4 * np.sin(np.arange(n) / 20.0)
+    source = tmp_path / "src"
+    source.mkdir()
+    write_trajectories(Trajectories(times_s=np.arange(n) / 100.0, values=values), source / "long.csv")
+    folder = tmp_path / "out"
+    folder.mkdir()
+    out = folder / "long.mp4"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    slots_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
+    process = subprocess.Popen([sys.executable, "-m", "cli", "render", str(source / "long.csv"), "-o", str(out),
+                                "--size", "320x240", "-q"], stderr=subprocess.PIPE, text=True, env=env,
+                               start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not any(folder.iterdir()) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)  # until the temporary MP4 exists: the video is being written
+    time.sleep(0.5)
+    os.killpg(process.pid, signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert "interrupted" in err
+    assert list(folder.iterdir()) == []
+    if os.path.isdir("/dev/shm"):
+        assert not {name for name in set(os.listdir("/dev/shm")) - slots_before if name.startswith(".intraoral")}
