@@ -75,6 +75,14 @@ def main(argv=None) -> int:
           f"{'met' if fps >= TARGET_FRAMES_PER_S else 'NOT met'})")
     print(f"  contacts in {np.mean(epg.contacts.any(axis=1)):.0%} of the frames, "
           f"{np.mean(np.any(shapes.vertices != planned.vertices, axis=(1, 2))):.0%} of the frames corrected")
+    # EPG skips frames without any touching vertex; its worst case is contact in every frame.
+    closure = np.tile([[0.0, 0.4, 0.6, 0.8, 0.1, 0.3]], (n, 1)) + 0.05 * np.sin(np.arange(n) / 7.0)[:, None]
+    closure[:, 4] = np.minimum(closure[:, 4], 0.18)
+    held = resolve_collisions(model, deform(model, closure))
+    (t_worst, cpu_worst), worst = best_of(args.repeats, lambda: virtual_epg(model, held))
+    total_worst = total - t_epg[0] + t_worst
+    print(f"  worst case for EPG (contact in {np.mean(worst.contacts.any(axis=1)):.0%} of the frames): "
+          f"{1000 * t_worst / n:.4f} ms/frame, all three {n / total_worst:.0f} frames/s")
     return 0
 
 

@@ -152,16 +152,21 @@ def virtual_epg(model, shapes: Shapes, *, tolerance_mm: float | None = None,
     touching = (above >= -tol) & (rows != lookup.outside) & (q[..., 2] != 0)  # off the grid: no contact
     # Squared distance of each (electrode, candidate) pair; per electrode the nearest touching and
     # the nearest non-touching candidate decide (the nearest vertex touches when the first is nearer).
-    local = pairs["local"]
-    el = pairs["electrode_xyz"]
-    d2 = np.square(pts[:, local, 0] - el[:, 0])
-    d2 += np.square(pts[:, local, 1] - el[:, 1])
-    d2 += np.square(pts[:, local, 2] - el[:, 2])
-    touch_pair = touching[:, local]
-    inf = np.float32(np.inf)
-    near_touch = np.minimum.reduceat(np.where(touch_pair, d2, inf), pairs["starts"], axis=1)
-    near_other = np.minimum.reduceat(np.where(touch_pair, inf, d2), pairs["starts"], axis=1)
-    contacts = (near_touch <= near_other) & (near_touch <= np.float32(REACH_MM ** 2))
+    # Frames where no candidate touches have no contact at all and are skipped.
+    contacts = np.zeros((n, N_ELECTRODES), bool)
+    busy = np.nonzero(touching.any(axis=1))[0]
+    if busy.size:
+        local = pairs["local"]
+        el = pairs["electrode_xyz"]
+        sub = pts[busy]
+        d2 = np.square(sub[:, local, 0] - el[:, 0])
+        d2 += np.square(sub[:, local, 1] - el[:, 1])
+        d2 += np.square(sub[:, local, 2] - el[:, 2])
+        touch_pair = touching[busy][:, local]
+        inf = np.float32(np.inf)
+        near_touch = np.minimum.reduceat(np.where(touch_pair, d2, inf), pairs["starts"], axis=1)
+        near_other = np.minimum.reduceat(np.where(touch_pair, inf, d2), pairs["starts"], axis=1)
+        contacts[busy] = (near_touch <= near_other) & (near_touch <= np.float32(REACH_MM ** 2))
     cog, lat = contact_indices(model, contacts)
     times = np.asarray(shapes.times_s, float) if shapes.times_s is not None else np.arange(n) / 100.0
     return EpgFrames(times_s=times, contacts=contacts, cog=cog, lat=lat)
