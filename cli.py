@@ -337,6 +337,8 @@ def register_model(sub, parent) -> None:
     p.add_argument("--strip", action="store_true",
                    help="PNG: palatograms evenly spaced over time instead of one per phone midpoint")
     p.add_argument("--rate", type=float, default=1.0, help="speaking rate for TEXT (2 = twice as fast)")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative durations.rules, targets.rules or "
+                   "lags.rules for TEXT (each file found there replaces the shipped one)")
     p.set_defaults(run=run_epg)
 
 
@@ -371,6 +373,7 @@ def run_epg(args) -> int:
     if kind not in (".json", ".csv", ".png"):
         raise IntraoralError(f"{out}: unknown output type {out.suffix or '(none)'!r}: expected .json, .csv or .png")
     check_writable(out)
+    use_rules_folder(args)
     text = read_text_argument(args)
     if (text is None) == (args.trajectories is None):
         raise IntraoralError("give either TEXT (or --text-file) or --trajectories FILE")
