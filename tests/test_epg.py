@@ -177,3 +177,14 @@ def test_lab_model_without_candidate_lists_gets_its_own(tmp_path, model):
     own, shipped = virtual_epg(lab, shapes), virtual_epg(model, shapes)
     assert shipped.contacts.sum() > 300
     assert (own.contacts != shipped.contacts).mean() < 0.01
+
+
+def test_cli_epg_exact_collisions_agree_with_the_grid(tip_csv, tmp_path):
+    grid, exact = tmp_path / "grid.json", tmp_path / "exact.json"
+    assert run_cli("epg", "--trajectories", str(tip_csv), "-o", str(grid)).returncode == 0
+    r = run_cli("epg", "--trajectories", str(tip_csv), "-o", str(exact), "--collisions", "exact")
+    assert r.returncode == 0, r.stderr
+    a = [f["pattern"] for f in json.loads(grid.read_text())["frames"]]
+    b = [f["pattern"] for f in json.loads(exact.read_text())["frames"]]
+    differing = sum(x != y for fa, fb in zip(a, b) for x, y in zip("".join(fa), "".join(fb)))
+    assert any("1" in "".join(f) for f in b) and differing <= 0.05 * 62 * len(a)
