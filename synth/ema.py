@@ -345,8 +345,11 @@ def _write_trajectories(trajectories: Trajectories, path) -> None:
 
 def run_ema_command(args) -> int:
     """``intraoral ema FILE.csv -o OUT``: the CLI entry (argument parsing lives in cli.py)."""
-    recording = read_ema_csv(args.ema_file)
+    from synth.atomic import check_writable
     from synth.model import load_model
+
+    check_writable(args.output)
+    recording = read_ema_csv(args.ema_file)
 
     model = load_model(args.model) if args.model else load_model()
     tw0 = TW0_DEFAULT if args.tw0 is None else args.tw0

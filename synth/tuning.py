@@ -696,6 +696,12 @@ def run_tuning_command(args) -> int:
     from synth.ema import parameter_ranges
     from synth.phoneset import is_phone
 
+    if args.rounds < 1:
+        raise IntraoralError(f"--rounds {args.rounds}: expected at least 1")
+    if args.output:
+        from synth.atomic import check_writable
+
+        check_writable(args.output)
     phones = [p.strip() for p in args.phones.split(",") if p.strip()]
     if not phones:
         raise IntraoralError("--phones: expected a comma-separated list of consonants, e.g. t,d,n,s,l,k")
