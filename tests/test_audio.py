@@ -14,8 +14,8 @@ from scipy.signal import find_peaks, lfilter, resample_poly
 from synth import phoneset
 from synth.audio import formant_voice, read_audio, write_audio
 from synth.errors import IntraoralError
-from synth.formant import (antiresonator_coefficients, control_tracks, load_formant_rules,
-                           parse_formant_rules, resonator_coefficients, time_varying_section)
+from synth.formant import (SectionState, antiresonator_coefficients, control_tracks, load_formant_rules,
+                           parse_formant_rules, resonator_coefficients, synthesise, time_varying_section)
 from synth.prosody import f0_contour
 from synth.types import TimedPhone, TimedSyllable, TimedWord, Timeline
 
@@ -163,16 +163,17 @@ def test_sibilants_have_most_energy_above_3_khz(fricative):
     assert band_energy_fraction(x, SR, *mid, 3000) > 0.6
 
 
-def test_s_is_higher_pitched_noise_than_ɕ_and_ɧ():
+def test_fricative_noise_is_highest_for_s_then_ɕ_ʂ_and_lowest_for_ɧ():
     centroids = {}
-    for fricative in ("s", "ɕ", "ɧ"):
+    for fricative in ("s", "ɕ", "ʂ", "ɧ"):
         tl = hand_timeline([("x", 1, [(1, [("a", 200), (fricative, 250), ("a", 200)])])])
         x = formant_voice(tl)
         seg = x[int((tl.phones[2].start + 0.05) * SR):int((tl.phones[2].end - 0.05) * SR)].astype(float)
         spectrum = np.abs(np.fft.rfft(seg * np.hanning(len(seg)))) ** 2
         freqs = np.fft.rfftfreq(len(seg), 1 / SR)
         centroids[fricative] = float((freqs * spectrum).sum() / spectrum.sum())
-    assert centroids["s"] > centroids["ɕ"] > centroids["ɧ"]
+    assert centroids["s"] > centroids["ɕ"] > centroids["ʂ"] > centroids["ɧ"]
+    assert centroids["ɧ"] < 2500  # the Swedish sj-sound is a dull, low hiss
 
 
 def test_fricative_is_weaker_than_vowel_and_voiceless_closure_is_near_silent():
@@ -305,6 +306,16 @@ def test_close_vowel_has_higher_intrinsic_f0_than_open_vowel():
     assert medians["iː"] - medians["ɑː"] > 5
 
 
+def test_timeline_without_accents_gets_peaks_on_its_heavy_syllables():
+    # as read from an MBROLA .pho: one word, no accents, no stress; two long vowels, one short + long consonant
+    phones = [("m", 80), ("ɑː", 200), ("l", 70), ("a", 90), ("n", 80), ("ɪ", 100), ("nː", 120), ("uː", 220), ("m", 90)]
+    tl = hand_timeline([("x", None, [(0, phones)])])
+    times, f0 = f0_track(formant_voice(tl), SR)
+    voiced = np.isfinite(f0)
+    peaks, _ = find_peaks(f0[voiced], prominence=4.0)
+    assert len(peaks) == 3
+
+
 def test_phrase_declination_lowers_f0_over_the_phrase():
     word = ("mɑːlan", 1, [(1, [("m", 90), ("ɑː", 230)]), (0, [("l", 80), ("a", 110), ("n", 140)])])
     tl = hand_timeline([word] * 4)
@@ -395,6 +406,28 @@ def test_vectorised_time_varying_filter_equals_frame_by_frame_recursion(kind):
     fast = time_varying_section(x, b, a, hop, chunk_frames=64)
     slow = _frame_by_frame_reference(x, b, a, hop)
     assert np.max(np.abs(fast - slow)) < 1e-9 * np.max(np.abs(slow))
+
+
+def test_time_varying_filter_carries_its_state_across_calls():
+    rng = np.random.default_rng(4)
+    hop = 110
+    x = rng.standard_normal(hop * 40)
+    freq = np.linspace(500, 2500, 40)
+    b, a = resonator_coefficients(freq, np.full(40, 80.0), SR)
+    whole = time_varying_section(x, b, a, hop)
+    state = SectionState()
+    parts = [time_varying_section(x[lo * hop:hi * hop], b[lo:hi], a[lo:hi], hop, state=state)
+             for lo, hi in ((0, 7), (7, 8), (8, 40))]
+    assert np.allclose(np.concatenate(parts), whole, rtol=0, atol=1e-9 * np.max(np.abs(whole)))
+
+
+def test_signal_does_not_depend_on_the_block_size():
+    tl = hand_timeline([("x", 2, [(1, [("s", 120), ("a", 150), ("t", 100)]), (2, [("m", 80), ("iː", 200), ("ɕ", 150)])])])
+    tracks = control_tracks(tl, SR)
+    default = synthesise(tracks)
+    small_blocks = synthesise(tracks, block_frames=7)
+    assert default.dtype == np.float32 and small_blocks.shape == default.shape
+    assert np.max(np.abs(default - small_blocks)) < 1e-5
 
 
 def test_formant_tracks_move_smoothly_between_phones():
