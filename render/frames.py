@@ -92,6 +92,14 @@ def frame_times(shapes, fps, duration_s: float | None = None) -> np.ndarray:
     return np.arange(n, dtype=np.float64) / float(Fraction(fps))
 
 
+def _same_pose(a, b) -> bool:
+    """Whether two (vertices, jaw_R, jaw_t, contacts) tuples draw the same picture."""
+    for x, y in zip(a, b):
+        if (x is None) != (y is None) or (x is not None and not np.array_equal(x, y)):
+            return False
+    return True
+
+
 def video_frames(model, shapes, epg=None, *, fps=50, view: str = "sagittal", size=(640, 480),
                  background=None, msaa: int = 4, duration_s: float | None = None,
                  renderer=None) -> Iterator[np.ndarray]:
@@ -101,7 +109,8 @@ def video_frames(model, shapes, epg=None, *, fps=50, view: str = "sagittal", siz
     lights the electrodes in the ``palate`` view; may be ``None``) are resampled to the frame times.
     ``duration_s`` sets the video's length (default: the shapes' span, see :func:`shapes_duration_s`);
     frames past the last shape hold it. ``renderer`` reuses an open :class:`~render.scene.Renderer`
-    (then ``view``, ``size``, ``background`` and ``msaa`` are its own).
+    (then ``view``, ``size``, ``background`` and ``msaa`` are its own). A frame whose pose equals
+    the one before (a still mouth, in pauses) is not drawn again: the same array is yielded.
     """
     from .scene import DEFAULT_BACKGROUND, Renderer
 
@@ -110,13 +119,17 @@ def video_frames(model, shapes, epg=None, *, fps=50, view: str = "sagittal", siz
     if own:
         renderer = Renderer(model, size=size, view=view, msaa=msaa,
                             background=DEFAULT_BACKGROUND if background is None else background)
+    previous = picture = None
     try:
         for start in range(0, len(times), CHUNK_FRAMES):
             chunk = resample(shapes, epg, times[start:start + CHUNK_FRAMES])
             for k in range(len(chunk.times_s)):
                 contacts = None if chunk.contacts is None else chunk.contacts[k]
-                yield renderer.render(chunk.vertices[k], chunk.jaw_rotation[k], chunk.jaw_translation[k],
-                                      contacts)
+                pose = (chunk.vertices[k], chunk.jaw_rotation[k], chunk.jaw_translation[k], contacts)
+                if previous is None or not _same_pose(pose, previous):  # still mouth: reuse the picture
+                    picture = renderer.render(*pose)
+                    previous = pose
+                yield picture
     finally:
         if own:
             renderer.close()

@@ -352,3 +352,21 @@ def test_profile_band_spans_the_thickness():
     n = len(vertices) // 2
     assert np.allclose(vertices[n:, 2] - vertices[:n, 2], 4.0) and vertices[:, 0].min() == 10
     assert set(depth) == {0.0, 1.0} and faces.max() < len(vertices)
+
+
+def test_still_poses_are_drawn_once(model):
+    """Frames past the end (and pauses) repeat the pose: the same picture comes back undrawn."""
+    shapes, epg = moving_shapes(model, n=10)  # 0.1 s of movement...
+    calls = []
+    with Renderer(model, size=SIZE, view="sagittal", msaa=0) as renderer:
+        real_render = renderer.render
+
+        def counting(*args):
+            calls.append(1)
+            return real_render(*args)
+
+        renderer.render = counting
+        frames = list(video_frames(model, shapes, epg, fps=50, duration_s=1.0, renderer=renderer))
+    assert len(frames) == 50  # ...shown for 1 s: frames at 0, 0.02 .. 0.08 s, then the last pose held
+    assert len(calls) == 6
+    assert all(frame is frames[5] for frame in frames[6:])
