@@ -358,6 +358,11 @@ class Renderer:
                                                 self._section.faces, colours, dynamic=True,
                                                 fixed_normal=(0.0, -1.0, 0.0))
         self._bands = self._section_bands() if self.spec.section else []
+        # Translucent meshes far one first, decided once at rest: an order that flipped while the
+        # jaw moves would make the picture flicker.
+        distance = {part: float(np.linalg.norm(np.asarray(getattr(model, f"{part}_vertices")).mean(axis=0)
+                                               - self.camera.eye)) for part in ("palate", "jaw")}
+        self._translucent_order = sorted(distance, key=lambda part: -distance[part])
         self._setup_uniforms()
         self._electrodes = self._electrode_buffers() if self.spec.show_electrodes else None
 
@@ -537,13 +542,11 @@ class Renderer:
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
-            parts = [(self._palate, identity, self.model.palate_vertices)]
-            if spec.show_jaw:
-                parts.append((self._jaw, jaw, self.model.jaw_vertices))
-            # far part first
-            parts.sort(key=lambda p: -float(np.linalg.norm(np.asarray(p[2]).mean(axis=0) - self.camera.eye)))
-            for mesh, matrix, _ in parts:
-                self._draw_translucent(mesh, matrix)
+            for part in self._translucent_order:
+                if part == "palate":
+                    self._draw_translucent(self._palate, identity)
+                elif spec.show_jaw:
+                    self._draw_translucent(self._jaw, jaw)
             self._set_depth_write(True)
             ctx.disable(mgl.BLEND)
 
