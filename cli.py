@@ -433,6 +433,8 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--vowel", default="a", help="context vowel of the /VCV/ unit (default a)")
     p.add_argument("--no-classes", action="store_true",
                    help="minimise the electrode error alone, without keeping each phone's contact class")
+    p.add_argument("--no-seek", action="store_true",
+                   help="never re-centre on the nearest class-keeping articulation when the class is out of reach")
     p.add_argument("--rounds", type=int, default=1,
                    help="repeat the +-0.4 search around the previous result up to N times (default 1, the paper's)")
     p.add_argument("--quick", action="store_true",
@@ -509,7 +511,8 @@ def register_audio(sub, parent) -> None:
     p.add_argument("--voice", choices=("formant", "espeak"), default="formant",
                    help="formant: the built-in Klatt-style voice (default); espeak: espeak-ng's own voice")
     p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast; default 1)")
-    p.add_argument("--rules", metavar="DIR", help="folder with alternative timing rule files (as for 'timeline')")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files: durations.rules (as for "
+                   "'timeline') and formants.rules; each file found there replaces the shipped one")
     p.add_argument("--sample-rate", type=int, default=None, metavar="HZ",
                    help="output sample rate in Hz (default 22050 for the formant voice, espeak's own for espeak)")
     p.set_defaults(run=run_audio)
@@ -681,6 +684,8 @@ def register_synth(sub, parent) -> None:
     p.add_argument("--audio", metavar="FILE", help="audio (WAV/FLAC) to go with --timing")
     p.add_argument("--voice", choices=("formant", "espeak"), default="formant", help="voice for text input")
     p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast)")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files (durations.rules, "
+                   "targets.rules, lags.rules, formants.rules); each file found there replaces the shipped one")
     p.add_argument("-o", "--output", metavar="FILE.mp4", required=True)
     add_video_arguments(p)
     p.set_defaults(run=run_synth)
@@ -704,6 +709,7 @@ def run_synth(args) -> int:
     from synth import pipeline
 
     text = read_text_argument(args)
+    use_rules_folder(args)
     check_video_arguments(args)
     if args.timing is not None:
         if text is not None:

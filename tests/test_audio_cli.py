@@ -68,6 +68,21 @@ def test_audio_from_a_timing_file_is_deterministic(tmp_path):
     assert first.read_bytes() == second.read_bytes()
 
 
+@pytest.mark.parametrize("suffix", [".TextGrid", ".pho"])
+def test_audio_from_a_textgrid_or_pho_lasts_as_long_as_its_timing(tmp_path, suffix):
+    from synth.formats import read_timeline, write_timeline
+
+    timeline = _timeline_json(tmp_path / "malan.json")
+    timing = tmp_path / f"malan{suffix}"
+    write_timeline(timeline, timing)
+    out = tmp_path / "out.wav"
+    result = run_cli("audio", "--timing", str(timing), "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    samples, rate = read_audio(out)
+    assert len(samples) == round(read_timeline(timing).duration_s * rate)
+    assert np.max(np.abs(samples)) > 0.3
+
+
 def test_espeak_voice_writes_its_own_audio(tmp_path):
     out, resampled = tmp_path / "espeak.wav", tmp_path / "espeak16k.flac"
     result = run_cli("audio", TEXT, "--voice", "espeak", "-o", str(out))
@@ -100,3 +115,44 @@ def test_bad_input_gives_one_line_exit_2_and_no_file(tmp_path, args, message):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
+
+
+def test_rules_folder_replaces_the_formant_rules(tmp_path):
+    from rules import read_rule_text
+
+    shipped = read_rule_text("formants.rules")
+    assert "\nɑː   600  900 " in shipped
+    custom = tmp_path / "custom"
+    custom.mkdir()
+    (custom / "formants.rules").write_text(shipped.replace("\nɑː   600  900 ", "\nɑː   600 1400 "), encoding="utf-8")
+    default, changed = tmp_path / "default.wav", tmp_path / "changed.wav"
+    assert run_cli("audio", "mat", "-o", str(default)).returncode == 0
+    result = run_cli("audio", "mat", "--rules", str(custom), "-o", str(changed))
+    assert result.returncode == 0, result.stderr
+    assert default.read_bytes() != changed.read_bytes()
+
+
+def test_syntax_error_in_a_rules_folder_names_file_line_and_column(tmp_path):
+    from rules import read_rule_text
+
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    lines = read_rule_text("formants.rules").splitlines()
+    number = next(i for i, line in enumerate(lines, start=1) if line.startswith("s "))
+    lines[number - 1] = lines[number - 1].replace("AF=58", "AF=loud")
+    (broken / "formants.rules").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    out = tmp_path / "out.wav"
+    result = run_cli("audio", "hej", "--rules", str(broken), "-o", str(out))
+    assert result.returncode == 2
+    column = lines[number - 1].index("AF=loud") + 1
+    assert f"formants.rules:{number}:{column}: expected a number for AF" in result.stderr
+    assert not out.exists()
+
+
+def test_text_from_stdin_and_from_a_file_give_the_same_audio(tmp_path):
+    (tmp_path / "text.txt").write_text("Hej på dig", encoding="utf-8")
+    outs = [tmp_path / "arg.wav", tmp_path / "stdin.wav", tmp_path / "file.wav"]
+    assert run_cli("audio", "Hej på dig", "-o", str(outs[0])).returncode == 0
+    assert run_cli("audio", "-", "-o", str(outs[1]), input="Hej på dig").returncode == 0
+    assert run_cli("audio", "--text-file", str(tmp_path / "text.txt"), "-o", str(outs[2])).returncode == 0
+    assert outs[0].read_bytes() == outs[1].read_bytes() == outs[2].read_bytes()
