@@ -86,6 +86,8 @@ class ViewSpec:
     """Faces culled in each pass over a translucent mesh: ("front", "back") draws the back faces
     then the front ones; one pass draws one side only, which halves the blending work on llvmpipe
     and, seen from this view, reads more clearly."""
+    tongue_cull: str | None = None
+    """Faces culled on the opaque tongue (``None``: both sides drawn)."""
     opaque_cull: str | None = None
     """Faces culled on the opaque palate of the palate view (``None``: both sides drawn)."""
     ghost_cull: str | None = None
@@ -94,7 +96,8 @@ class ViewSpec:
 
 VIEW_SPECS: dict[str, ViewSpec] = {
     "sagittal": ViewSpec(toward_eye=(0.0, -1.0, 0.0), up=(0.0, 0.0, 1.0), fov_y_deg=16.0,
-                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True, translucent_cull=("back",)),
+                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True, translucent_cull=("back",),
+                         tongue_cull="front"),
     "three-quarter": ViewSpec(toward_eye=(-0.50, -1.00, 0.80), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
                               clip_plane=None, translucent_cull=("front",), frame_jaw=False),
     "palate": ViewSpec(toward_eye=(0.0, 0.0, -1.0), up=(-1.0, 0.0, 0.0), fov_y_deg=20.0,
@@ -537,8 +540,12 @@ class Renderer:
                 self._section_mesh.update(self._section.points(vertices))
                 self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
                                    shininess=8.0, section=False)
+            if spec.tongue_cull:
+                ctx.enable(mgl.CULL_FACE)
+                ctx.cull_face = spec.tongue_cull
             self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
                                section=cut)
+            ctx.disable(mgl.CULL_FACE)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
