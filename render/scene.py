@@ -86,6 +86,8 @@ class ViewSpec:
     """Faces culled in each pass over a translucent mesh: ("front", "back") draws the back faces
     then the front ones; one pass draws one side only, which halves the blending work on llvmpipe
     and, seen from this view, reads more clearly."""
+    tongue_cull: str | None = None
+    """Faces culled on the opaque tongue (``None``: both sides drawn)."""
     opaque_cull: str | None = None
     """Faces culled on the opaque palate of the palate view (``None``: both sides drawn)."""
     ghost_cull: str | None = None
@@ -94,7 +96,8 @@ class ViewSpec:
 
 VIEW_SPECS: dict[str, ViewSpec] = {
     "sagittal": ViewSpec(toward_eye=(0.0, -1.0, 0.0), up=(0.0, 0.0, 1.0), fov_y_deg=16.0,
-                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True, translucent_cull=("back",)),
+                         clip_plane=(0.0, 1.0, 0.0, 0.0), section=True, translucent_cull=("back",),
+                         tongue_cull="front"),
     "three-quarter": ViewSpec(toward_eye=(-0.50, -1.00, 0.80), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
                               clip_plane=None, translucent_cull=("front",), frame_jaw=False),
     "palate": ViewSpec(toward_eye=(0.0, 0.0, -1.0), up=(-1.0, 0.0, 0.0), fov_y_deg=20.0,
@@ -358,6 +361,11 @@ class Renderer:
                                                 self._section.faces, colours, dynamic=True,
                                                 fixed_normal=(0.0, -1.0, 0.0))
         self._bands = self._section_bands() if self.spec.section else []
+        # Translucent meshes far one first, decided once at rest: an order that flipped while the
+        # jaw moves would make the picture flicker.
+        distance = {part: float(np.linalg.norm(np.asarray(getattr(model, f"{part}_vertices")).mean(axis=0)
+                                               - self.camera.eye)) for part in ("palate", "jaw")}
+        self._translucent_order = sorted(distance, key=lambda part: -distance[part])
         self._setup_uniforms()
         self._electrodes = self._electrode_buffers() if self.spec.show_electrodes else None
 
@@ -532,18 +540,20 @@ class Renderer:
                 self._section_mesh.update(self._section.points(vertices))
                 self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
                                    shininess=8.0, section=False)
+            if spec.tongue_cull:
+                ctx.enable(mgl.CULL_FACE)
+                ctx.cull_face = spec.tongue_cull
             self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
                                section=cut)
+            ctx.disable(mgl.CULL_FACE)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
-            parts = [(self._palate, identity, self.model.palate_vertices)]
-            if spec.show_jaw:
-                parts.append((self._jaw, jaw, self.model.jaw_vertices))
-            # far part first
-            parts.sort(key=lambda p: -float(np.linalg.norm(np.asarray(p[2]).mean(axis=0) - self.camera.eye)))
-            for mesh, matrix, _ in parts:
-                self._draw_translucent(mesh, matrix)
+            for part in self._translucent_order:
+                if part == "palate":
+                    self._draw_translucent(self._palate, identity)
+                elif spec.show_jaw:
+                    self._draw_translucent(self._jaw, jaw)
             self._set_depth_write(True)
             ctx.disable(mgl.BLEND)
 
