@@ -137,9 +137,13 @@ def test_overshoot_warns_with_the_rule_and_clamps(tmp_path):
     folder = tmp_path / "rules"
     folder.mkdir()
     text = rule_file("targets.rules").read_text(encoding="utf-8")
-    text = text.replace("  TT   0.80 -> 0.60  resist 0.95", "  TT   1.40 -> 1.20  resist 1.00")
-    (folder / "targets.rules").write_text(text, encoding="utf-8")
-    line = next(i for i, ln in enumerate(text.splitlines(), 1) if ln.startswith("  TT   1.40"))
+    # the /s/ block's TT line, whatever values tuning has left there, overshoots to 1.4
+    lines = text.splitlines()
+    start = next(i for i, ln in enumerate(lines) if re.match(r"phone s\b", ln))
+    index = next(i for i in range(start + 1, len(lines)) if lines[i].lstrip().startswith("TT "))
+    lines[index] = "  TT   1.40 -> 1.20  resist 1.00"
+    (folder / "targets.rules").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    line = index + 1
     out = tmp_path / "s.csv"
     result = run_cli("trajectories", "asa", "--rules", str(folder), "-o", str(out))
     assert result.returncode == 0, result.stderr

@@ -190,7 +190,7 @@ def test_jaw_is_most_open_for_ae_and_tongue_advance_stays_in_the_paper_range():
             if name == "TA":
                 ta += [target.onset, target.offset]
     assert max(jh, key=jh.get) == "æː" and jh["æː"] == 1.0
-    assert min(ta) == -1.0 and max(ta) == pytest.approx(0.18)
+    assert min(ta) == -1.0 and max(ta) <= 0.18 + 1e-9  # the paper's TA range; tuning may move targets within it
 
 
 def test_provenance_names_the_line_that_holds_the_target():
