@@ -67,6 +67,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--view", default="sagittal")
     parser.add_argument("--no-msaa", action="store_true")
+    parser.add_argument("--msaa", type=int, default=4, help="samples per pixel (default 4)")
     parser.add_argument("--encoder", default="auto", choices=("auto", "thread", "process"))
     args = parser.parse_args()
 
@@ -75,7 +76,7 @@ def main() -> None:
     from render.video import write_video
 
     size = parse_size(args.size)
-    msaa = 0 if args.no_msaa else 4
+    msaa = 0 if args.no_msaa else args.msaa
     model, shapes, source = load_model_and_shapes(args.seconds)
     n_frames = int(round(args.seconds * args.fps))
     audio_rate = 22050
