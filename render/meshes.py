@@ -47,7 +47,8 @@ class SurfaceBuffers:
     """One triangle mesh on the GPU: a vertex buffer (positions, normals, colours) and an index buffer.
 
     ``dynamic`` meshes (the tongue) are re-uploaded each frame with :meth:`update`; their normals
-    are recomputed from the new positions.
+    are recomputed from the new positions. ``program`` is one shader program or several sharing
+    this vertex layout (one vertex array each); :meth:`render` draws with the first or the one given.
     """
 
     def __init__(self, ctx, program, vertices: np.ndarray, faces: np.ndarray, colours, *,
@@ -59,8 +60,11 @@ class SurfaceBuffers:
         data = self._pack(np.asarray(vertices, dtype=np.float32))
         self.vbo = ctx.buffer(data.tobytes(), dynamic=dynamic)
         self.ibo = ctx.buffer(self.faces.tobytes())
-        self.vao = ctx.vertex_array(program, [(self.vbo, "3f 3f 4f", "in_position", "in_normal", "in_colour")],
-                                    index_buffer=self.ibo, index_element_size=4)
+        programs = program if isinstance(program, (tuple, list)) else (program,)
+        self.vaos = {id(prog): ctx.vertex_array(prog, [(self.vbo, "3f 3f 4f", "in_position", "in_normal",
+                                                        "in_colour")], index_buffer=self.ibo, index_element_size=4)
+                     for prog in programs}
+        self.vao = self.vaos[id(programs[0])]
 
     def _pack(self, vertices: np.ndarray) -> np.ndarray:
         if self.fixed_normal is not None:  # a flat mesh (the midsagittal section)
@@ -73,11 +77,11 @@ class SurfaceBuffers:
         """Upload new positions [shape=(n_vertices, 3)] mm with freshly computed smooth normals."""
         self.vbo.write(self._pack(np.asarray(vertices, dtype=np.float32)).tobytes())
 
-    def render(self) -> None:
-        self.vao.render()
+    def render(self, program=None) -> None:
+        (self.vao if program is None else self.vaos[id(program)]).render()
 
     def release(self) -> None:
-        for obj in (self.vao, self.vbo, self.ibo):
+        for obj in (*self.vaos.values(), self.vbo, self.ibo):
             obj.release()
 
 

@@ -346,18 +346,20 @@ class Renderer:
             points = points[kept] if kept.any() else points
         self.camera = fit_camera(points, self.spec, self.width / self.height)
         self._surface = load_program(ctx, "surface")
+        self._vertexlit = load_program(ctx, "vertexlit")
+        programs = (self._surface, self._vertexlit)
         ctx.enable_direct(GL_CLIP_DISTANCE0)
-        self._tongue = SurfaceBuffers(ctx, self._surface, model.rest_vertices, model.faces, TONGUE_RGBA,
+        self._tongue = SurfaceBuffers(ctx, programs, model.rest_vertices, model.faces, TONGUE_RGBA,
                                       dynamic=True)
-        self._palate = SurfaceBuffers(ctx, self._surface, model.palate_vertices, model.palate_faces,
+        self._palate = SurfaceBuffers(ctx, programs, model.palate_vertices, model.palate_faces,
                                       _part_colours(teeth_mask(model, "palate"), PALATE_RGBA, TEETH_RGBA))
-        self._jaw = SurfaceBuffers(ctx, self._surface, model.jaw_vertices, model.jaw_faces,
+        self._jaw = SurfaceBuffers(ctx, programs, model.jaw_vertices, model.jaw_faces,
                                    _part_colours(teeth_mask(model, "jaw"), JAW_RGBA, TEETH_RGBA))
         self._section = MidsagittalSection.from_model(model) if self.spec.section else None
         if self._section is not None:
             colours = np.concatenate([np.asarray(TONGUE_SECTION)[None] * self._section.shade[:, None],
                                       np.ones((len(self._section.shade), 1))], axis=1)
-            self._section_mesh = SurfaceBuffers(ctx, self._surface, self._section.points(model.rest_vertices),
+            self._section_mesh = SurfaceBuffers(ctx, programs, self._section.points(model.rest_vertices),
                                                 self._section.faces, colours, dynamic=True,
                                                 fixed_normal=(0.0, -1.0, 0.0))
         self._bands = self._section_bands() if self.spec.section else []
@@ -372,7 +374,11 @@ class Renderer:
     # -- set-up ------------------------------------------------------------------------------------
 
     def _setup_uniforms(self) -> None:
-        cam, prog = self.camera, self._surface
+        for prog in (self._surface, self._vertexlit):
+            self._setup_program_uniforms(prog)
+
+    def _setup_program_uniforms(self, prog) -> None:
+        cam = self.camera
         prog["u_view_projection"].write(_matrix_bytes(self._flipped_view_projection()))
         prog["u_eye"].value = tuple(cam.eye)
         key = _normalise(-cam.forward * 0.8 + cam.up * 0.9 - cam.right * 0.5)
@@ -407,7 +413,7 @@ class Renderer:
         vertices, faces, depth = band
         shade = 1.0 - 0.12 * depth[:, None]  # the mucosa side a little lighter than the bone side
         rgba = np.concatenate([np.asarray(PALATE_SECTION)[None] * shade, np.ones((len(depth), 1))], axis=1)
-        return [(SurfaceBuffers(self.ctx, self._surface, vertices, faces, rgba, fixed_normal=(0.0, -1.0, 0.0)),
+        return [(SurfaceBuffers(self.ctx, (self._surface, self._vertexlit), vertices, faces, rgba, fixed_normal=(0.0, -1.0, 0.0)),
                  False)]
 
     def _flipped_view_projection(self) -> np.ndarray:
@@ -453,26 +459,39 @@ class Renderer:
     # -- drawing -----------------------------------------------------------------------------------
 
     def _draw_surface(self, mesh: SurfaceBuffers, model_matrix: np.ndarray, *, alpha: float, rim: float,
-                      specular: float, shininess: float, section: bool) -> None:
-        prog = self._surface
+                      specular: float, shininess: float, section: bool, cull: str | None = None) -> None:
+        """Draw ``mesh`` with the faces ``cull`` names culled (``None``: both sides drawn; ``"flat"``:
+        both sides of a flat mesh whose fixed normal faces the camera).
+
+        One side only is lit per vertex (``vertexlit`` shaders: on llvmpipe every pixel's shading
+        is software, and per-pixel lighting made the fill cost most of a frame); both sides need
+        the per-pixel shader, which tells front from back faces per fragment."""
+        mgl, ctx = self._moderngl, self.ctx
+        if cull is None:
+            prog = self._surface
+            ctx.disable(mgl.CULL_FACE)
+        else:
+            prog = self._vertexlit
+            if cull != "flat":
+                ctx.enable(mgl.CULL_FACE)
+                ctx.cull_face = cull
+            prog["u_facing"].value = -1.0 if cull == "front" else 1.0
         prog["u_model"].write(_matrix_bytes(model_matrix))
         prog["u_alpha"].value = alpha
         prog["u_rim"].value = rim
         prog["u_specular"].value = specular
         prog["u_shininess"].value = shininess
         prog["u_section"].value = section
-        mesh.render()
+        mesh.render(prog)
+        if cull not in (None, "flat"):
+            ctx.disable(mgl.CULL_FACE)
 
     def _draw_translucent(self, mesh: SurfaceBuffers, model_matrix: np.ndarray, *, rim: float = 0.6,
                           alpha: float = 1.0) -> None:
         """Back faces first, then front faces, blended without writing depth."""
-        mgl, ctx = self._moderngl, self.ctx
-        ctx.enable(mgl.CULL_FACE)
         for face in self.spec.translucent_cull:  # culling front faces draws the back ones first
-            ctx.cull_face = face
             self._draw_surface(mesh, model_matrix, alpha=alpha, rim=rim, specular=0.25, shininess=40.0,
-                               section=False)
-        ctx.disable(mgl.CULL_FACE)
+                               section=False, cull=face)
 
     def render(self, vertices: np.ndarray, jaw_R: np.ndarray, jaw_t: np.ndarray,
                contacts: np.ndarray | None = None) -> np.ndarray:
@@ -506,21 +525,13 @@ class Renderer:
         if spec.tongue_ghost:
             # Palate view: opaque palate and teeth, translucent tongue, electrodes on top.
             opaque = 1.0 / min(PALATE_RGBA[3], TEETH_RGBA[3])  # scales every vertex's opacity to >= 1
-            if spec.opaque_cull:
-                ctx.enable(mgl.CULL_FACE)
-                ctx.cull_face = spec.opaque_cull
             self._draw_surface(self._palate, identity, alpha=opaque, rim=0.0, specular=0.15,
-                               shininess=30.0, section=False)
-            ctx.disable(mgl.CULL_FACE)
+                               shininess=30.0, section=False, cull=spec.opaque_cull)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
-            if spec.ghost_cull:
-                ctx.enable(mgl.CULL_FACE)
-                ctx.cull_face = spec.ghost_cull
             self._draw_surface(self._tongue, identity, alpha=0.38, rim=0.5, specular=0.2, shininess=24.0,
-                               section=False)
-            ctx.disable(mgl.CULL_FACE)
+                               section=False, cull=spec.ghost_cull)
             self._set_depth_write(True)
             ctx.disable(mgl.BLEND)
             if self._electrodes is not None:
@@ -535,17 +546,13 @@ class Renderer:
             # far half, whose fragments the depth test then rejects before shading.
             for band, follows_jaw in self._bands:
                 self._draw_surface(band, jaw if follows_jaw else identity, alpha=1.0, rim=0.0, specular=0.0,
-                                   shininess=8.0, section=False)
+                                   shininess=8.0, section=False, cull="flat")
             if self._section is not None:
                 self._section_mesh.update(self._section.points(vertices))
                 self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
-                                   shininess=8.0, section=False)
-            if spec.tongue_cull:
-                ctx.enable(mgl.CULL_FACE)
-                ctx.cull_face = spec.tongue_cull
+                                   shininess=8.0, section=False, cull="flat")
             self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
-                               section=cut)
-            ctx.disable(mgl.CULL_FACE)
+                               section=cut, cull=spec.tongue_cull)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
