@@ -54,14 +54,17 @@ def _mono_float(audio, sample_rate) -> tuple[np.ndarray, int]:
 class _Muxer:
     """Owns the container and both encoders; used from the encoder thread only."""
 
-    def __init__(self, path: str, width: int, height: int, fps, audio: np.ndarray | None, sample_rate: int):
+    def __init__(self, path: str, width: int, height: int, fps, audio: np.ndarray | None, sample_rate: int,
+                 threads: int | None = None):
         import av
 
         self.container = av.open(path, mode="w", format="mp4")
         self.video = self.container.add_stream("libx264", rate=fps)
         self.video.width, self.video.height, self.video.pix_fmt = width, height, "yuv420p"
         self.video.options = {"preset": "veryfast", "crf": "20"}
-        self.video.codec_context.thread_count = max(1, min(4, os.cpu_count() or 1))
+        # threads=None: one x264 thread per CPU (up to 4); the child encoder process uses one,
+        # as the renderer keeps the other CPUs busy and x264's threads cost ~1 ms CPU per frame
+        self.video.codec_context.thread_count = threads or max(1, min(4, os.cpu_count() or 1))
         self.audio_stream = self.container.add_stream("aac", rate=sample_rate)
         self.audio_stream.layout = "mono"
         self.audio_stream.bit_rate = 96000
@@ -330,7 +333,8 @@ def _encoder_child(params_json: str) -> int:
                       shape=(_SLOTS, height, width, 3))
     muxer = None
     try:
-        muxer = _Muxer(params["path"], width, height, Fraction(*params["fps"]), audio, int(params["sample_rate"]))
+        muxer = _Muxer(params["path"], width, height, Fraction(*params["fps"]), audio, int(params["sample_rate"]),
+                       threads=1)
         while True:
             indices = os.read(0, _SLOTS)  # stdin: the filled slots
             if not indices:
