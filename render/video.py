@@ -25,6 +25,8 @@ SILENT_SAMPLE_RATE = 48000
 MAX_FPS = 240
 AAC_FRAME_SAMPLES = 1024
 _QUEUE_FRAMES = 8  # frames buffered between the renderer and the encoder
+X264_PARAMS = "me=dia:subme=1:bframes=0"
+"""x264 settings on top of preset veryfast (see :class:`_Muxer`)."""
 
 
 def check_fps(fps) -> int | Fraction:
@@ -61,7 +63,9 @@ class _Muxer:
         self.container = av.open(path, mode="w", format="mp4")
         self.video = self.container.add_stream("libx264", rate=fps)
         self.video.width, self.video.height, self.video.pix_fmt = width, height, "yuv420p"
-        self.video.options = {"preset": "veryfast", "crf": "20"}
+        # veryfast with the cheapest motion search and no B-frames: x264 alone 4.0 -> 2.6-3.0 ms per
+        # 640x480 frame on one core, files ~15 % larger at the same constant quality (crf 20)
+        self.video.options = {"preset": "veryfast", "crf": "20", "x264-params": X264_PARAMS}
         # threads=None: one x264 thread per CPU (up to 4); the child encoder process uses one,
         # as the renderer keeps the other CPUs busy and x264's threads cost ~1 ms CPU per frame
         self.video.codec_context.thread_count = threads or max(1, min(4, os.cpu_count() or 1))
