@@ -96,6 +96,8 @@ def disc(segments: int = 20) -> tuple[np.ndarray, np.ndarray]:
     return verts, faces.astype(np.int32)
 
 
+MUCOSA_FRACTION = 0.07
+"""Thickness of the section's surface layer (mucosa), as a fraction of the dorsum-to-floor distance."""
 SECTION_SUBDIVISION = 4
 """Points per gridplane interval on the section's outline (a Catmull-Rom curve through the planes)."""
 
@@ -134,10 +136,13 @@ class MidsagittalSection:
     :meth:`from_model` returns ``None`` without them.
     """
 
-    def __init__(self, combination: np.ndarray, faces: np.ndarray, shade: np.ndarray):
+    def __init__(self, combination: np.ndarray, faces: np.ndarray, shade: np.ndarray,
+                 mucosa: np.ndarray | None = None):
         self.combination = combination.astype(np.float32)  # (n_points, n_vertices)
         self.faces = faces.astype(np.int32)
         self.shade = shade.astype(np.float32)  # brightness factor per point (surface lighter)
+        # per point: True on the thin surface layer along the dorsum (drawn in mucosa colour)
+        self.mucosa = np.zeros(len(combination), bool) if mucosa is None else np.asarray(mucosa, bool)
 
     @classmethod
     def from_model(cls, model) -> "MidsagittalSection | None":
@@ -185,13 +190,20 @@ class MidsagittalSection:
                 t = k / first_under
                 bottoms.append((1.0 - t) * tops[0] + t * unders[first_under])
         spline = catmull_rom_matrix(len(order), SECTION_SUBDIVISION)
-        combination = np.vstack([spline @ np.vstack(tops), spline @ np.vstack(bottoms)])
+        top, bottom = spline @ np.vstack(tops), spline @ np.vstack(bottoms)
+        # Four rows of points: the dorsum line, the foot of the mucosa layer (twice: once in each
+        # colour, for a crisp boundary) and the floor line; two strips of triangles between them.
+        rim = (1.0 - MUCOSA_FRACTION) * top + MUCOSA_FRACTION * bottom
+        combination = np.vstack([top, rim, rim, bottom])
         n = spline.shape[0]
         faces = []
-        for k in range(n - 1):
-            faces += [(k, k + 1, n + k + 1), (k, n + k + 1, n + k)]
-        shade = np.concatenate([np.full(n, 1.08), np.full(n, 0.78)])
-        return cls(combination, np.array(faces), shade)
+        for upper, lower in ((0, 1), (2, 3)):
+            a, b = upper * n, lower * n
+            for k in range(n - 1):
+                faces += [(a + k, a + k + 1, b + k + 1), (a + k, b + k + 1, b + k)]
+        shade = np.concatenate([np.full(n, 1.10), np.full(n, 1.0), np.full(n, 1.12), np.full(n, 0.80)])
+        mucosa = np.concatenate([np.ones(2 * n, bool), np.zeros(2 * n, bool)])
+        return cls(combination, np.array(faces), shade, mucosa)
 
     def points(self, vertices: np.ndarray, y_mm: float = 0.05) -> np.ndarray:
         """Section points [shape=(n_points, 3)] mm for tongue ``vertices``, placed at ``y = y_mm``."""

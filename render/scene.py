@@ -42,8 +42,11 @@ DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
 # Colours (RGB 0..1) and opacities of the tissues.
 TONGUE_RGBA = (0.84, 0.38, 0.40, 1.0)
 TONGUE_SECTION = (0.66, 0.22, 0.26)
+"""The cut muscle of the tongue (the sagittal view's section)."""
+TONGUE_MUCOSA = (0.88, 0.46, 0.47)
+"""The tongue's surface layer, a thin lighter band along the dorsum of the section."""
 PALATE_RGBA = (0.93, 0.64, 0.64, 0.32)
-TEETH_RGBA = (0.92, 0.89, 0.80, 0.75)
+TEETH_RGBA = (0.96, 0.94, 0.86, 0.88)
 JAW_RGBA = (0.82, 0.76, 0.68, 0.20)
 PALATE_SECTION = (0.90, 0.72, 0.68)
 ELECTRODE_OFF = (0.42, 0.44, 0.48)
@@ -357,7 +360,9 @@ class Renderer:
                                    _part_colours(teeth_mask(model, "jaw"), JAW_RGBA, TEETH_RGBA))
         self._section = MidsagittalSection.from_model(model) if self.spec.section else None
         if self._section is not None:
-            colours = np.concatenate([np.asarray(TONGUE_SECTION)[None] * self._section.shade[:, None],
+            tissue = np.where(self._section.mucosa[:, None], np.asarray(TONGUE_MUCOSA)[None],
+                              np.asarray(TONGUE_SECTION)[None])
+            colours = np.concatenate([tissue * self._section.shade[:, None],
                                       np.ones((len(self._section.shade), 1))], axis=1)
             self._section_mesh = SurfaceBuffers(ctx, programs, self._section.points(model.rest_vertices),
                                                 self._section.faces, colours, dynamic=True,

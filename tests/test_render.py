@@ -370,3 +370,23 @@ def test_still_poses_are_drawn_once(model):
     assert len(frames) == 50  # ...shown for 1 s: frames at 0, 0.02 .. 0.08 s, then the last pose held
     assert len(calls) == 6
     assert all(frame is frames[5] for frame in frames[6:])
+
+
+def test_section_has_a_thin_mucosa_layer_along_the_dorsum(shipped):
+    """The cut face reads like a drawing: a lighter surface layer above the muscle."""
+    from render.meshes import MUCOSA_FRACTION, MidsagittalSection
+    from render.scene import TONGUE_MUCOSA, TONGUE_SECTION
+
+    model, _ = shipped
+    section = MidsagittalSection.from_model(model)
+    points = section.points(model.rest_vertices)
+    n = len(points) // 4
+    top, rim_a, rim_b, bottom = (points[k * n:(k + 1) * n] for k in range(4))
+    assert np.allclose(rim_a, rim_b)  # the layer's foot, once in each colour
+    depth = np.linalg.norm(top - rim_a, axis=1)
+    thickness = np.linalg.norm(top - bottom, axis=1)
+    assert np.allclose(depth, MUCOSA_FRACTION * thickness, atol=1e-3)
+    assert section.mucosa[:2 * n].all() and not section.mucosa[2 * n:].any()
+    assert sum(TONGUE_MUCOSA) > sum(TONGUE_SECTION) + 0.2
+    # both strips are drawn: faces reach every row
+    assert set(np.unique(section.faces) // n) == {0, 1, 2, 3}
