@@ -7,7 +7,10 @@ Uses the shipped tongue model when it is there, else the test suite's stand-in m
 (this process and its children) is printed too: on a busy machine wall times say little.
 
     python benchmarks/bench_render.py [--size 640x480] [--fps 50] [--seconds 10] [--no-msaa]
-                                      [--view sagittal] [--encoder auto|thread|process]
+                                      [--view sagittal] [--encoder auto|thread|process] [--repeat N]
+
+``--repeat N`` makes the whole video N times and reports the fastest run (on a shared machine the
+least disturbed one).
 """
 
 from __future__ import annotations
@@ -69,6 +72,7 @@ def main() -> None:
     parser.add_argument("--no-msaa", action="store_true")
     parser.add_argument("--msaa", type=int, default=4, help="samples per pixel (default 4)")
     parser.add_argument("--encoder", default="auto", choices=("auto", "thread", "process"))
+    parser.add_argument("--repeat", type=int, default=1, help="make the whole video N times, report the fastest")
     args = parser.parse_args()
 
     from render.frames import video_frames
@@ -102,11 +106,17 @@ def main() -> None:
         encode_wall, encode_cpu = time.perf_counter() - start_wall, cpu_seconds() - start_cpu
 
         # 3. the whole video: render and encode side by side
-        start_wall, start_cpu = time.perf_counter(), cpu_seconds()
-        write_video(Path(folder) / "whole.mp4",
-                    video_frames(model, shapes, None, fps=args.fps, view=args.view, size=size, msaa=msaa),
-                    fps=args.fps, audio=audio, sample_rate=audio_rate, total_frames=n_frames, encoder=args.encoder)
-        whole_wall, whole_cpu = time.perf_counter() - start_wall, cpu_seconds() - start_cpu
+        runs = []
+        for _ in range(max(1, args.repeat)):
+            start_wall, start_cpu = time.perf_counter(), cpu_seconds()
+            write_video(Path(folder) / "whole.mp4",
+                        video_frames(model, shapes, None, fps=args.fps, view=args.view, size=size, msaa=msaa),
+                        fps=args.fps, audio=audio, sample_rate=audio_rate, total_frames=n_frames,
+                        encoder=args.encoder)
+            runs.append((time.perf_counter() - start_wall, cpu_seconds() - start_cpu))
+        whole_wall, whole_cpu = min(runs)
+        if len(runs) > 1:
+            print(f"  whole video, {len(runs)} runs: " + ", ".join(f"{w:.2f} s" for w, _ in runs))
 
     def line(name, wall, cpu):
         print(f"  {name:<22} {n_frames / wall:7.1f} frames/s  {wall:6.2f} s wall  {cpu:6.2f} s CPU  "
