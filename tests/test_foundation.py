@@ -62,3 +62,15 @@ def test_cli_without_command_prints_usage_and_exits_2():
 def test_cli_unknown_option_exits_2():
     result = run_cli("phonemes", "--no-such-option", "hej")
     assert result.returncode == 2 and "unrecognized arguments" in result.stderr
+
+
+def test_atomic_output_gets_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    target = tmp_path / "out.txt"
+    with atomic_output(target) as tmp:
+        tmp.write_text("x")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~mask
