@@ -34,17 +34,33 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     The temporary name keeps the target's suffix, so writers that pick a format by extension work.
     """
     target = check_writable(path)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix,
-                                    dir=target.parent if str(target.parent) else ".")
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix,
+                                        dir=target.parent if str(target.parent) else ".")
+    except OSError as exc:  # e.g. a read-only file system, or a folder such as /proc
+        raise IntraoralError(f"{target}: cannot write output: {exc.strerror or exc}") from None
     os.close(fd)
     tmp = Path(tmp_name)
     try:
         yield tmp
-        os.replace(tmp, target)
+        _usual_permissions(tmp)
+        try:
+            os.replace(tmp, target)
+        except OSError as exc:
+            raise IntraoralError(f"{target}: cannot write output: {exc.strerror or exc}") from None
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+def _usual_permissions(path: Path) -> None:
+    """Give a finished file the permissions of a newly created one (``0666 & ~umask``): ``mkstemp``
+    makes its temporary file private (``0600``), which would otherwise stay on the output."""
+    umask = os.umask(0)
+    os.umask(umask)
+    with contextlib.suppress(OSError):
+        os.chmod(path, 0o666 & ~umask)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str, encoding: str = "utf-8") -> None:
