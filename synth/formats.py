@@ -36,7 +36,7 @@ from synth.errors import IntraoralError, located
 from synth.phoneset import LENGTH_MARK, PAUSE, features, is_phone, lengthen
 from synth.pho import PhoLine, format_pho, parse_pho
 from synth.textgrid import Interval, TextGrid, Tier, decode_text_file, format_number, format_textgrid, parse_textgrid
-from synth.types import PARAMETERS, TimedPhone, TimedSyllable, TimedWord, Timeline, Trajectories
+from synth.types import FRAME_RATE_HZ, PARAMETERS, TimedPhone, TimedSyllable, TimedWord, Timeline, Trajectories
 
 TIMELINE_FORMATS = ("json", "textgrid", "textgrid-short", "pho")
 """Values of ``fmt`` for :func:`write_timeline` and :func:`timeline_to_text`."""
@@ -973,13 +973,36 @@ def _read_trajectories_npz(path: Path) -> Trajectories:
     return Trajectories(times_s=times, values=values, provenance=provenance, timeline=timeline)
 
 
-def read_trajectories(path: str | os.PathLike) -> Trajectories:
+def at_frame_rate(trajectories: Trajectories, frame_rate_hz: float = FRAME_RATE_HZ) -> Trajectories:
+    """``trajectories`` at ``frame_rate_hz``: tracks sampled at another uniform rate (200 Hz, 50 Hz...)
+    are linearly resampled over the same span of time (from the first time, in steps of
+    1/``frame_rate_hz`` s); tracks already at that rate are returned as they are."""
+    times = np.asarray(trajectories.times_s, dtype=float)
+    step = 1.0 / frame_rate_hz
+    if times.shape[0] < 2 or np.allclose(np.diff(times), step, rtol=1e-3, atol=1e-6):
+        return trajectories
+    n_frames = int(np.floor((times[-1] - times[0]) / step + 1e-6)) + 1
+    new_times = times[0] + np.arange(n_frames) * step
+    values = np.stack([np.interp(new_times, times, trajectories.values[:, g])
+                       for g in range(trajectories.values.shape[1])], axis=1)
+    return Trajectories(times_s=new_times, values=values, provenance=trajectories.provenance,
+                        timeline=trajectories.timeline)
+
+
+def read_trajectories(path: str | os.PathLike, *, frame_rate_hz: float | None = FRAME_RATE_HZ) -> Trajectories:
     """Read trajectories from ``.csv`` (header ``time,JH,TB,TD,TT,TA,TW``), ``.json`` or ``.npz``.
 
     Returns ``times_s`` [shape=(n,)] s and ``values`` [shape=(n, 6)] in [-1, 1]. Rejects NaN, values
     outside [-1, 1], wrong or missing columns, empty files, non-increasing or non-uniform times with
-    ``IntraoralError("file:line:column: ...")`` naming the parameter, row and time.
+    ``IntraoralError("file:line:column: ...")`` naming the parameter, row and time. A file at another
+    uniform rate is resampled to ``frame_rate_hz`` (default 100 Hz, what the model, EPG and video
+    stages count in; ``None`` keeps the file's own times, as ``convert`` does).
     """
+    trajectories = _read_trajectories_file(path)
+    return trajectories if frame_rate_hz is None else at_frame_rate(trajectories, frame_rate_hz)
+
+
+def _read_trajectories_file(path: str | os.PathLike) -> Trajectories:
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in _TRAJECTORY_SUFFIXES:
@@ -1085,7 +1108,7 @@ def convert_file(input_path: str | os.PathLike, output_path: str | os.PathLike, 
         write_timeline(timeline, target, fmt)
         return "timeline"
     if suffix in _TRAJECTORY_SUFFIXES:
-        trajectories = read_trajectories(source)
+        trajectories = read_trajectories(source, frame_rate_hz=None)  # keep the file's own rate
         if out_suffix not in _TRAJECTORY_SUFFIXES:
             raise IntraoralError(f"{target}: trajectories convert to .csv, .json or .npz, not "
                                  f"{target.suffix or '(no extension)'!r}")

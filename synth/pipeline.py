@@ -129,6 +129,9 @@ def result_from_trajectories(trajectories: Trajectories, audio: np.ndarray | Non
     from synth.model import deform
 
     model = _load_model(model)
+    from synth.formats import at_frame_rate
+
+    trajectories = at_frame_rate(trajectories)  # frame counts below mean 1/100 s each
     if audio is not None:
         if not sample_rate or sample_rate <= 0:
             raise IntraoralError("audio given without a valid sample rate")
