@@ -59,7 +59,7 @@ def read_audio(path: str | os.PathLike) -> tuple[np.ndarray, int]:
     """Read a WAV or FLAC file: ``(samples, rate)``; samples float32 mono [shape=(n,)] in [-1, 1].
 
     Multi-channel files are mixed down to mono. Raises :class:`IntraoralError` naming the file when it
-    is missing, unreadable or not audio.
+    is missing, unreadable, not audio or holds NaN or infinite samples.
     """
     import soundfile
 
@@ -71,6 +71,10 @@ def read_audio(path: str | os.PathLike) -> tuple[np.ndarray, int]:
     except (RuntimeError, soundfile.LibsndfileError, TypeError, ValueError) as exc:
         raise IntraoralError(f"{path}: cannot read audio ({str(exc).splitlines()[0] if str(exc) else 'not a sound file'})") from None
     samples = data.mean(axis=1).astype(np.float32) if data.shape[1] > 1 else data[:, 0].copy()
+    bad = np.flatnonzero(~np.isfinite(samples))
+    if bad.size:
+        raise IntraoralError(f"{path}: sample {int(bad[0])} ({bad[0] / rate:.3f} s) is {samples[bad[0]]}: "
+                             f"expected finite audio samples")
     return samples, int(rate)
 
 

@@ -109,3 +109,24 @@ def test_render_a_200_hz_trajectory_file_with_its_audio(tmp_path):
     with av.open(str(out)) as container:
         video = container.streams.video[0]
         assert float(video.duration * video.time_base) == pytest.approx(1.0, abs=0.05)
+
+
+# --------------------------------------------------------------------------------------------------
+# External audio
+
+
+def test_audio_with_nan_samples_is_refused_naming_the_file(tmp_path):
+    """`intraoral synth --timing x.TextGrid --audio nan.wav` said 'audio: samples contain NaN or
+    infinity', naming no file, and only after deformation, collisions and EPG had run."""
+    import soundfile
+
+    wav, timing, out = tmp_path / "nan.wav", tmp_path / "x.json", tmp_path / "x.mp4"
+    samples = np.zeros(11025, dtype=np.float32)
+    samples[2205] = np.nan
+    soundfile.write(str(wav), samples, 22050, subtype="FLOAT")
+    timing.write_text('{"phones": [{"phone": "a", "start": 0, "end": 0.5}]}', encoding="utf-8")
+    result = run_cli("synth", "--timing", str(timing), "--audio", str(wav), "-o", str(out), "--quiet")
+    assert result.returncode == 2, result.stderr
+    line = result.stderr.strip()
+    assert "\n" not in line and f"{wav}: sample 2205 (0.100 s) is nan" in line
+    assert not out.exists()
