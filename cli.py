@@ -700,11 +700,16 @@ def register_synth(sub, parent) -> None:
 
 def check_video_arguments(args) -> None:
     """Refuse bad video options and a missing EGL before any synthesis work is done."""
+    check_video_output(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
+                       frames_dir=args.frames)
+
+
+def check_video_output(path, **options) -> None:
+    """Refuse an unwritable ``path``, bad video ``options`` and a missing EGL before any work."""
     from render.gl import create_context
     from render.video import check_video_options
 
-    check_video_options(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
-                        frames_dir=args.frames)
+    check_video_options(path, **options)
     create_context().release()
 
 
@@ -734,10 +739,11 @@ def run_demo(args) -> int:
     from synth import pipeline
     from synth.frontend import format_utterance
 
+    options = {"view": "sagittal", "size": "640x480", "fps": 50.0}
+    check_video_output(args.output, **options)  # before the analysis is printed or any work is done
     result = pipeline.synthesise(DEMO_TEXT)
     sys.stdout.write(format_utterance(result.utterance))
-    result.write_video(args.output, view="sagittal", size="640x480", fps=50.0,
-                       progress=not getattr(args, "quiet", False))
+    result.write_video(args.output, **options, progress=not getattr(args, "quiet", False))
     info(args, f"wrote {args.output} ({result.duration_s:.2f} s of {DEMO_TEXT!r})")
     return 0
 

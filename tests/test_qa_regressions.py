@@ -130,3 +130,24 @@ def test_audio_with_nan_samples_is_refused_naming_the_file(tmp_path):
     line = result.stderr.strip()
     assert "\n" not in line and f"{wav}: sample 2205 (0.100 s) is nan" in line
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# demo
+
+
+def test_demo_without_egl_fails_before_any_work(tmp_path, monkeypatch):
+    """`INTRAORAL_EGL_LIBRARY=/nonexistent intraoral demo` printed the analysis and synthesised
+    the sentence before it found that no picture could be drawn."""
+    monkeypatch.setenv("INTRAORAL_EGL_LIBRARY", str(tmp_path / "missing-libEGL.so"))
+    result = run_cli("demo", "-o", str(tmp_path / "demo.mp4"))
+    assert result.returncode == 2
+    assert result.stdout == ""  # no analysis printed
+    assert len(result.stderr.strip().splitlines()) == 1 and "libegl1" in result.stderr
+    assert not (tmp_path / "demo.mp4").exists()
+
+
+def test_demo_into_a_missing_folder_fails_before_any_work(tmp_path):
+    result = run_cli("demo", "-o", str(tmp_path / "no" / "demo.mp4"))
+    assert result.returncode == 2 and result.stdout == ""
+    assert "does not exist" in result.stderr
