@@ -543,9 +543,12 @@ def audio_for_arguments(args):
         text = read_text_argument(args)
         if text is None:
             raise IntraoralError("no text given: pass TEXT, '-' for standard input or --text-file FILE")
-        from synth.espeak_voice import espeak_voice
+        from synth.espeak_voice import espeak_voice, espeak_words_per_minute
+        from synth.frontend import analyse
 
-        samples, rate, timeline = espeak_voice(text)
+        espeak_words_per_minute(args.rate)  # a rate espeak-ng cannot speak fails before any work
+        analyse(text, user_lexicons=args.lexicon)  # the same text (and lexicon) checks as every other command
+        samples, rate, timeline = espeak_voice(text, rate=args.rate)
         if args.sample_rate is not None and args.sample_rate != rate:
             from scipy.signal import resample_poly
 

@@ -36,6 +36,9 @@ _EVENT_PHONEME = 7
 _STRESS = {"'": 1, ",": 2}
 _MARKER = re.compile(r"\(\w*\)|[;|]+")  # language switches "(en)" and joiners: not phones
 _VOICE = b"sv"
+_PARAMETER_RATE = 1  # espeakRATE: words per minute
+ESPEAK_DEFAULT_WPM = 175
+ESPEAK_WPM_RANGE = (80, 450)  # espeakRATE_MINIMUM, espeakRATE_MAXIMUM
 
 
 class _EventId(ctypes.Union):
@@ -130,6 +133,8 @@ def _get_engine() -> _Engine:
                                  ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p]
     lib.espeak_Synth.restype = ctypes.c_int
     lib.espeak_Synchronize.restype = ctypes.c_int
+    lib.espeak_SetParameter.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int]
+    lib.espeak_SetParameter.restype = ctypes.c_int
     rate = lib.espeak_Initialize(_AUDIO_OUTPUT_SYNCHRONOUS, 0, data.encode() if data else None,
                                  _INITIALIZE_PHONEME_EVENTS)
     if rate <= 0:
@@ -179,18 +184,33 @@ def phone_for_espeak(name: str, word: str = "") -> tuple[str, int] | None:
                          f"add it to the espeak column of rules/symbols.tsv")
 
 
-def espeak_voice(text: str) -> tuple[np.ndarray, int, Timeline]:
+def espeak_words_per_minute(rate: float) -> int:
+    """espeak-ng's speaking rate (words/min) for the speaking-rate factor ``rate`` (1 = its default
+    175 words/min, 2 = twice as fast); IntraoralError outside espeak-ng's 80..450 words/min."""
+    low, high = ESPEAK_WPM_RANGE
+    wpm = round(ESPEAK_DEFAULT_WPM * float(rate)) if np.isfinite(rate) else 0
+    if not low <= wpm <= high:
+        raise IntraoralError(f"rate {rate:g}: the espeak voice speaks at rates between "
+                             f"{low / ESPEAK_DEFAULT_WPM:.2f} and {high / ESPEAK_DEFAULT_WPM:.2f} "
+                             f"({low}..{high} words per minute)")
+    return wpm
+
+
+def espeak_voice(text: str, *, rate: float = 1.0) -> tuple[np.ndarray, int, Timeline]:
     """Synthesise Swedish ``text`` with espeak-ng: (samples [shape=(n,)] float32 mono in [-1, 1],
     sample rate in Hz, the Timeline of its phones in seconds).
 
+    ``rate`` scales espeak-ng's speaking rate (1 = 175 words/min; see :func:`espeak_words_per_minute`).
     Every phone starts at the sample of espeak's phoneme event and ends where the next starts; the
     silence before the first phone and between phrases are pauses ``_``; the timeline ends where the
     audio ends. Words come from espeak's word events, syllables from its stress marks and vowels.
     """
     if text is None or not text.strip():
         raise IntraoralError("no text given: the espeak voice needs Swedish text")
+    words_per_minute = espeak_words_per_minute(rate)
     with _lock:
         engine = _get_engine()
+        engine.lib.espeak_SetParameter(_PARAMETER_RATE, words_per_minute, 0)
         _chunks.clear()
         _events.clear()
         data = text.encode("utf-8")

@@ -87,11 +87,15 @@ def synthesise(text: str, *, user_lexicons: Sequence[str | os.PathLike] = (), ra
         raise IntraoralError(f"unknown voice {voice!r}: expected one of {', '.join(VOICES)}")
     if not rate > 0:
         raise IntraoralError(f"--rate must be a positive number, got {rate}")
+    if voice == "espeak":
+        from synth.espeak_voice import espeak_words_per_minute
+
+        espeak_words_per_minute(rate)  # a rate espeak-ng cannot speak fails before any work
     utterance = analyse(text, user_lexicons=user_lexicons)
     if voice == "espeak":
         from synth.espeak_voice import espeak_voice
 
-        audio, sample_rate, timeline = espeak_voice(text)
+        audio, sample_rate, timeline = espeak_voice(text, rate=rate)
     else:
         from synth.audio import formant_voice
         from synth.timing import build_timeline

@@ -151,3 +151,46 @@ def test_demo_into_a_missing_folder_fails_before_any_work(tmp_path):
     result = run_cli("demo", "-o", str(tmp_path / "no" / "demo.mp4"))
     assert result.returncode == 2 and result.stdout == ""
     assert "does not exist" in result.stderr
+
+
+# --------------------------------------------------------------------------------------------------
+# The espeak voice
+
+
+def test_espeak_audio_follows_the_rate(tmp_path):
+    """`intraoral audio TEXT --voice espeak --rate 2` made the same 1.17 s file as --rate 1."""
+    import soundfile
+
+    text = "Sju sjösjuka sjömän på ett skepp"
+    lengths = {}
+    for rate in ("1", "2"):
+        out = tmp_path / f"r{rate}.wav"
+        result = run_cli("audio", text, "--voice", "espeak", "--rate", rate, "-o", str(out), "--quiet")
+        assert result.returncode == 0, result.stderr
+        lengths[rate] = soundfile.info(str(out)).duration
+    assert lengths["2"] < 0.7 * lengths["1"]
+
+
+def test_espeak_rate_outside_its_range_is_one_line(tmp_path):
+    out = tmp_path / "x.wav"
+    result = run_cli("audio", "hej", "--voice", "espeak", "--rate", "4", "-o", str(out))
+    assert result.returncode == 2
+    assert "espeak voice speaks at rates between 0.46 and 2.57" in result.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("text, message", [("Hej 😀", "text position 5: cannot read character"),
+                                           ("...", "there are no words to speak")])
+def test_espeak_audio_checks_the_text_like_every_other_command(tmp_path, text, message):
+    """`intraoral audio "Hej 😀" --voice espeak` wrote a file; `synth` and the formant voice refuse it."""
+    out = tmp_path / "x.wav"
+    result = run_cli("audio", text, "--voice", "espeak", "-o", str(out))
+    assert result.returncode == 2 and message in result.stderr
+    assert not out.exists()
+
+
+def test_espeak_audio_checks_the_user_lexicon(tmp_path):
+    out = tmp_path / "x.wav"
+    result = run_cli("audio", "hej", "--voice", "espeak", "--lexicon", str(tmp_path / "none.tsv"), "-o", str(out))
+    assert result.returncode == 2 and "none.tsv" in result.stderr
+    assert not out.exists()
