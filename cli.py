@@ -151,7 +151,7 @@ def register_timing(sub, parent) -> None:
     rate_and_rules(p)
     p.set_defaults(run=run_plot)
 
-    p = sub.add_parser("rules", parents=[parent], help="check the timing and trajectory rule files")
+    p = sub.add_parser("rules", parents=[parent], help="check the timing, trajectory and formant rule files")
     p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files to check")
     p.set_defaults(run=run_rules)
 
@@ -285,6 +285,11 @@ def run_rules(args) -> int:
               "targets.rules": f"{len(targets.blocks)} phone blocks, "
                                f"{sum(len(b.targets) for b in targets.blocks)} parameter targets",
               "lags.rules": f"{len(lags.lags)} lag, {len(lags.reaches)} reach rules"}
+    from synth.formant import load_formant_rules
+
+    formants = load_formant_rules()  # the audio's rule file, which --rules DIR replaces too
+    paths.append(Path(formants.path))
+    counts["formants.rules"] = f"{len(formants.phones)} phones, {len(formants.settings)} settings"
     for path in paths:
         print(f"{path}: ok ({counts[path.name]})")
     return 0

@@ -194,3 +194,35 @@ def test_espeak_audio_checks_the_user_lexicon(tmp_path):
     result = run_cli("audio", "hej", "--voice", "espeak", "--lexicon", str(tmp_path / "none.tsv"), "-o", str(out))
     assert result.returncode == 2 and "none.tsv" in result.stderr
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# Rule files
+
+
+def _rules_copy(tmp_path: Path) -> Path:
+    from rules import rule_file
+
+    folder = tmp_path / "myrules"
+    folder.mkdir()
+    for name in ("durations.rules", "targets.rules", "lags.rules", "formants.rules"):
+        (folder / name).write_text(rule_file(name).read_text(encoding="utf-8"), encoding="utf-8")
+    return folder
+
+
+def test_rules_command_checks_the_formant_rules_too(tmp_path):
+    """`intraoral rules --rules DIR` said ok for a broken DIR/formants.rules, which `audio --rules DIR`
+    then refused."""
+    folder = _rules_copy(tmp_path)
+    result = run_cli("rules", "--rules", str(folder))
+    assert result.returncode == 0, result.stderr
+    assert f"{folder / 'formants.rules'}: ok" in result.stdout
+    path = folder / "formants.rules"
+    lines = path.read_text(encoding="utf-8").splitlines()
+    number = next(k for k, line in enumerate(lines) if line.startswith("ɪ "))
+    lines[number] = lines[number].replace("340", "3x0", 1)
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    result = run_cli("rules", "--rules", str(folder))
+    assert result.returncode == 2
+    assert result.stderr.strip() == (f"intraoral: error: {path}:{number + 1}:6: expected a number for a formant "
+                                     f"frequency (Hz), found '3x0'")
