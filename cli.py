@@ -35,15 +35,14 @@ def read_text_argument(args: argparse.Namespace) -> str | None:
     if args.text is not None and args.text_file is not None:
         raise IntraoralError("give either TEXT or --text-file, not both")
     if args.text_file is not None:
+        from synth.textgrid import decode_text_file
+
         path = Path(args.text_file)
         try:
             data = path.read_bytes()
         except OSError as exc:
             raise IntraoralError(f"{path}: cannot read text file: {exc.strerror}") from None
-        try:
-            return data.decode("utf-8-sig")
-        except UnicodeDecodeError as exc:
-            raise IntraoralError(f"{path}: byte {exc.start}: not UTF-8 text") from None
+        return decode_text_file(data, path)  # UTF-8 (BOM optional) or UTF-16 with BOM (Windows "Unicode")
     if args.text == "-":
         return sys.stdin.read()
     if args.text is None and getattr(args, "_text_required", True):

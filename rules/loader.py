@@ -79,11 +79,9 @@ def _read(path: Path) -> str:
         data = path.read_bytes()
     except OSError as exc:
         raise IntraoralError(f"{path}: cannot read rule file: {exc.strerror}") from None
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = data[: exc.start].count(b"\n") + 1
-        raise IntraoralError(f"{path}:{line}:1: expected UTF-8 text") from None
+    from synth.textgrid import decode_text_file
+
+    return decode_text_file(data, path)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -238,3 +238,25 @@ def test_a_front_end_rule_file_in_the_rules_folder_is_reported_as_unused(tmp_pat
     assert result.returncode == 0, result.stderr
     assert f"intraoral: warning: {folder / 'accent.txt'} is not used" in result.stderr
     assert "accent.txt" not in run_cli("timeline", "hej", "--rules", str(folder), "--quiet").stderr
+
+
+# --------------------------------------------------------------------------------------------------
+# Text files
+
+
+def test_text_file_in_utf16_with_bom_is_read(tmp_path):
+    """`intraoral phonemes --text-file u16.txt` (Windows Notepad's "Unicode") said 'byte 0: not UTF-8
+    text', though every timing-file reader takes UTF-16 with a byte-order mark."""
+    path = tmp_path / "u16.txt"
+    path.write_bytes("Flicka, handen!".encode("utf-16"))
+    result = run_cli("phonemes", "--text-file", str(path))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["²ˈflɪkː.a", "ˈhanː.dən"]
+
+
+def test_text_file_in_latin1_names_its_line(tmp_path):
+    path = tmp_path / "l1.txt"
+    path.write_bytes("hej\nså\n".encode("latin-1"))
+    result = run_cli("phonemes", "--text-file", str(path))
+    assert result.returncode == 2
+    assert f"{path}:2: byte 5: not UTF-8 or UTF-16 text" in result.stderr
