@@ -33,7 +33,7 @@ def _check_timeline(timeline: Timeline) -> None:
                                  f"before the previous phone ends ({previous_end:.3f} s)")
         previous_end = phone.end
     if timeline.duration_s > 3600:
-        raise IntraoralError(f"timeline lasts {timeline.duration_s:.0f} s: longer than the 1 hour limit")
+        raise IntraoralError(f"timeline lasts {timeline.duration_s:.6g} s: longer than the formant voice's 1 hour limit")
 
 
 def formant_voice(timeline: Timeline, *, sample_rate: int = DEFAULT_SAMPLE_RATE) -> np.ndarray:

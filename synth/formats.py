@@ -583,15 +583,24 @@ def read_timeline(path: str | os.PathLike) -> Timeline:
     return parse_timeline_text(text, fmt, path)
 
 
+MAX_TIMELINE_S = 24 * 3600.0
+"""Longest timeline a file may hold (s): longer ones are typing errors (ms for s), not speech."""
+
+
 def parse_timeline_text(text: str, fmt: str, path="<text>") -> Timeline:
     """Parse timeline ``text`` in ``fmt`` (json, textgrid, pho); ``path`` names it in messages."""
     if fmt == "json":
-        return _build_from_json(text, path, lambda data: _timeline_from_json_data(data, text, path))
-    if fmt in ("textgrid", "textgrid-short"):
-        return _timeline_from_textgrid(parse_textgrid(text, path), path)
-    if fmt == "pho":
-        return _timeline_from_pho(parse_pho(text, path), path)
-    raise IntraoralError(f"unknown timeline format {fmt!r}: expected one of {', '.join(TIMELINE_FORMATS)}")
+        timeline = _build_from_json(text, path, lambda data: _timeline_from_json_data(data, text, path))
+    elif fmt in ("textgrid", "textgrid-short"):
+        timeline = _timeline_from_textgrid(parse_textgrid(text, path), path)
+    elif fmt == "pho":
+        timeline = _timeline_from_pho(parse_pho(text, path), path)
+    else:
+        raise IntraoralError(f"unknown timeline format {fmt!r}: expected one of {', '.join(TIMELINE_FORMATS)}")
+    if not timeline.duration_s <= MAX_TIMELINE_S:
+        raise IntraoralError(f"{path}: the timing lasts {timeline.duration_s:.6g} s, expected at most "
+                             f"{MAX_TIMELINE_S:.0f} s (24 hours): are the times in the right unit?")
+    return timeline
 
 
 _TIER_STEMS = (

@@ -260,3 +260,23 @@ def test_text_file_in_latin1_names_its_line(tmp_path):
     result = run_cli("phonemes", "--text-file", str(path))
     assert result.returncode == 2
     assert f"{path}:2: byte 5: not UTF-8 or UTF-16 text" in result.stderr
+
+
+# --------------------------------------------------------------------------------------------------
+# Timing files with absurd times
+
+
+@pytest.mark.parametrize("name, text", [
+    ("big.json", '{"phones": [{"phone": "a", "start": 0, "end": 1e308}]}'),
+    ("long.pho", "_ 100\na 99999999\n"),
+])
+def test_a_timing_file_longer_than_a_day_is_refused_naming_the_file(tmp_path, name, text):
+    """`intraoral trajectories --timing big.json` (an end of 1e308 s) gave 'internal error:
+    OverflowError'; a .pho in µs instead of ms ran for minutes."""
+    path, out = tmp_path / name, tmp_path / "t.csv"
+    path.write_text(text, encoding="utf-8")
+    result = run_cli("trajectories", "--timing", str(path), "-o", str(out))
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().startswith(f"intraoral: error: {path}: the timing lasts")
+    assert "expected at most 86400 s" in result.stderr
+    assert not out.exists()
