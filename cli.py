@@ -274,6 +274,13 @@ def run_plot(args) -> int:
         traj = read_trajectories(args.trajectories)
         if args.timing is not None:
             timeline = read_timeline(args.timing)
+            from synth.types import FRAME_RATE_HZ
+
+            traj_s = traj.n_frames / FRAME_RATE_HZ
+            if abs(timeline.duration_s - traj_s) > 0.05 * max(traj_s, timeline.duration_s):
+                print(f"intraoral: warning: {args.timing} lasts {timeline.duration_s:.3f} s but "
+                      f"{args.trajectories} {traj_s:.3f} s: the phone labels may belong to another utterance",
+                      file=sys.stderr)
         title = Path(args.trajectories).name
     else:
         timeline = timeline_from_args(args)
