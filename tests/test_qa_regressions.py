@@ -289,10 +289,16 @@ def test_a_timing_file_longer_than_a_day_is_refused_naming_the_file(tmp_path, na
 def test_plot_warns_when_the_timing_file_belongs_to_another_utterance(tmp_path):
     """`intraoral plot --trajectories t.csv --timing other.TextGrid` labelled 1.95 s of tracks with
     1.2 s of phones without a word."""
+    from synth.formats import write_timeline, write_trajectories
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+    from synth.trajectory import build_trajectories
+
     traj, short, long_, out = (tmp_path / n for n in ("t.csv", "short.json", "long.json", "p.png"))
-    assert run_cli("trajectories", "Sju sjösjuka sjömän", "-o", str(traj), "--quiet").returncode == 0
-    assert run_cli("timeline", "hej", "-o", str(short)).returncode == 0
-    assert run_cli("timeline", "Sju sjösjuka sjömän", "-o", str(long_)).returncode == 0
+    timeline = build_timeline(analyse("Sju sjösjuka sjömän"))
+    write_trajectories(build_trajectories(timeline), traj)
+    write_timeline(timeline, long_)
+    write_timeline(build_timeline(analyse("hej")), short)
     result = run_cli("plot", "--trajectories", str(traj), "--timing", str(short), "-o", str(out), "--quiet")
     assert result.returncode == 0 and out.exists()
     assert "may belong to another utterance" in result.stderr
