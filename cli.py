@@ -187,6 +187,8 @@ def timeline_from_args(args):
     if timing is not None:
         if text_given:
             raise IntraoralError("give either TEXT or --timing FILE, not both")
+        if args.rate != 1.0:  # it would silently do nothing
+            raise IntraoralError("--rate applies to TEXT; with --timing FILE the times are the file's own")
         from synth.formats import read_timeline
 
         return read_timeline(timing)
@@ -747,6 +749,9 @@ def run_synth(args) -> int:
     if args.timing is not None:
         if text is not None:
             raise IntraoralError("give either TEXT or --timing (with --audio), not both")
+        if args.voice != "formant" or args.rate != 1.0:  # options that would silently do nothing
+            raise IntraoralError("--voice and --rate apply to TEXT; with --timing FILE the times (and --audio) "
+                                 "are the file's own")
         result = pipeline.result_from_files(args.timing, args.audio, model=args.model)
     elif args.audio is not None:
         raise IntraoralError("--audio needs --timing FILE (the phone timing of that audio)")

@@ -304,3 +304,25 @@ def test_plot_warns_when_the_timing_file_belongs_to_another_utterance(tmp_path):
     assert "may belong to another utterance" in result.stderr
     result = run_cli("plot", "--trajectories", str(traj), "--timing", str(long_), "-o", str(out), "--quiet")
     assert result.returncode == 0 and "warning" not in result.stderr
+
+
+# --------------------------------------------------------------------------------------------------
+# Options that did nothing
+
+
+@pytest.mark.parametrize("command, extra", [
+    ("audio", ("--rate", "2")),
+    ("trajectories", ("--rate", "0.5")),
+    ("synth", ("--rate", "2")),
+    ("synth", ("--voice", "espeak")),
+])
+def test_rate_and_voice_with_a_timing_file_are_refused(tmp_path, command, extra):
+    """`intraoral audio --timing x.json --rate 2` (and synth, trajectories) ignored --rate: the
+    file's times were kept without a word."""
+    timing = tmp_path / "x.json"
+    timing.write_text('{"phones": [{"phone": "a", "start": 0, "end": 0.5}]}', encoding="utf-8")
+    out = tmp_path / {"audio": "x.wav", "trajectories": "t.csv", "synth": "x.mp4"}[command]
+    result = run_cli(command, "--timing", str(timing), *extra, "-o", str(out))
+    assert result.returncode == 2
+    assert "apply to TEXT" in result.stderr or "applies to TEXT" in result.stderr
+    assert not out.exists()
