@@ -82,7 +82,7 @@ def test_held_out_words_not_in_the_lexicon(capsys):
     import lexicon
 
     known = lexicon.project_lexicon()
-    assert len(HELD_OUT_CASES) >= 80
+    assert len(HELD_OUT_CASES) >= 200
     assert not [w for w, _ in HELD_OUT_CASES if w in known], "held-out words must stay out of the lexicon"
     assert not set(w for w, _ in HELD_OUT_CASES) & set(w for w, _ in CASES)
     for _, expected in HELD_OUT_CASES:
