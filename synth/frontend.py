@@ -31,7 +31,8 @@ from synth import phoneset
 from synth.errors import IntraoralError
 from synth.espeak_phonemes import phonemize_words
 from synth.normalise import normalise
-from synth.syllabify import enforce_quantity, format_word, from_espeak, repair_rules
+from synth.syllabify import (destress, enforce_quantity, final_stress_endings, flatten, format_word, from_espeak, inflection_rules,
+                              repair_rules, stresses_primary, syllabify, without_final_a)
 from synth.types import Syllable, Utterance, Word
 
 _espeak_analyses: dict[str, tuple[tuple[tuple[tuple[str, ...], int], ...], int | None, str]] = {}
@@ -55,10 +56,14 @@ def _espeak_analysis(words: set[str]) -> None:
     lex = lexicon_package.project_lexicon()
     compounds = {}
     for word in missing:
-        found = _compound(word, lex)
+        found = _inflected(word, lex)
+        source = "inflected"
+        if found is None:
+            found = _compound(word, lex)
+            source = "compound"
         if found is not None:
             compounds[word] = found
-            _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in found[0]), found[1], "compound")
+            _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in found[0]), found[1], source)
     missing = [w for w in missing if w not in compounds]
     tokens = phonemize_words(missing) if missing else {}
     for word in missing:
@@ -72,19 +77,88 @@ def _espeak_analysis(words: set[str]) -> None:
 
 
 MIN_COMPOUND_PART = 3
-"""Fewest letters of each part when an unknown word is split into two lexicon words."""
+"""Fewest letters of each part when an unknown word is split into two known words."""
+
+_VOWEL_LETTERS = frozenset("aeiouyåäöéü")
+
+
+def _known(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
+    """Fresh syllables and accent of an accented project-lexicon word or of one inflected by
+    ``rules/inflection.txt`` (borden = bord + en); ``None`` when neither."""
+    entry = lex.get(word)
+    if entry is not None:
+        return (entry.fresh_syllables(), entry.accent) if entry.accent is not None else None
+    return _inflected(word, lex)
+
+
+def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
+    """An unknown word made of an accented lexicon word (3+ letters) and an ending of
+    ``rules/inflection.txt``: the base's phones + the ending's, syllabified again by maximal onset,
+    with quantity enforced and the ending's accent (``keep``: the base's; 1 for a monosyllable).
+    A base in unstressed -a drops it before an ending that begins with a vowel (gata -> gat+or)."""
+    for rule in inflection_rules():
+        if not word.endswith(rule.ending):
+            continue
+        stem = word[:-len(rule.ending)]
+        candidates = [stem]
+        if rule.ending[0] in _VOWEL_LETTERS:
+            candidates.append(stem + "a")
+        for base in candidates:
+            entry = lex.get(base)
+            if entry is None or entry.accent is None or len(base) < MIN_COMPOUND_PART:
+                continue
+            syllables = entry.fresh_syllables()
+            if base != stem:
+                syllables = without_final_a(syllables)
+                if syllables is None:
+                    continue
+            last_letter_vowel = stem[-1] in _VOWEL_LETTERS
+            if rule.after == "C" and last_letter_vowel:
+                continue
+            if rule.after == "V" and (not last_letter_vowel or syllables[-1].stress):
+                continue
+            phones, stresses = flatten(syllables)
+            if phones[-1] == "r" and rule.phones[0] in ("t", "d", "n", "s", "l"):
+                continue  # r + dental at the joint: leave such words to espeak-ng and the repairs
+            phones += list(rule.phones)
+            stresses += [0] * len(rule.phones)
+            result = syllabify(phones, stresses)
+            enforce_quantity(result)
+            accent = rule.accent if rule.accent is not None else entry.accent
+            if len(syllables) == 1 and rule.accent is None:
+                accent = 1
+            primary = stresses_primary(result)
+            if accent == 2 and primary == len(result) - 1:
+                accent = 1
+            return result, accent
+    return None
 
 
 def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
-    """An unknown word made of two accented project-lexicon words, ``first + second`` or
-    ``first + s + second`` (linking s: tidningsbud), spoken as a Swedish compound: the first part keeps
-    its primary stress, the second part's primary becomes secondary, accent 2, and r + dental fuse at
-    the joint (sommar + lov -> ...ˌɭoːv). The longest first part wins. ``None`` when there is no split.
+    """An unknown word made of two known parts, ``first + second`` or ``first + s + second``
+    (linking s: tidningsbud), spoken as a Swedish compound: the first part keeps its primary stress
+    and loses any secondary one, the second part's primary becomes secondary, accent 2, and r +
+    dental fuse at the joint (sommar + lov -> ...ˌɭoːv).
+
+    The first part is an accented lexicon word, or one in unstressed -a without its -a (skol-väska);
+    the second part is a lexicon word or an inflected one (:func:`_known`: hus-vagnen). Parts have
+    3 letters or more, and a second part of 3 letters must not have e as its vowel (fin+ger is
+    finger, not a compound). The longest first part wins. ``None`` when there is no split.
     """
+    if word.endswith(final_stress_endings()):
+        return None  # a loanword ending (lek+tio+n is lektion, not a compound)
     n = len(word)
     for cut in range(n - MIN_COMPOUND_PART, MIN_COMPOUND_PART - 1, -1):
-        first = lex.get(word[:cut])
-        if first is None or first.accent is None:
+        first_spelling = word[:cut]
+        entry = lex.get(first_spelling)
+        head_syllables = None
+        if entry is not None and entry.accent is not None:
+            head_syllables = entry.fresh_syllables()
+        else:
+            entry = lex.get(first_spelling + "a")
+            if entry is not None and entry.accent == 2:
+                head_syllables = without_final_a(entry.fresh_syllables())
+        if head_syllables is None:
             continue
         for link in ("", "s"):
             rest = word[cut:]
@@ -92,11 +166,17 @@ def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 if not rest.startswith(link):
                     continue
                 rest = rest[len(link):]
-            second = lex.get(rest)
-            if second is None or second.accent is None or len(rest) < MIN_COMPOUND_PART:
+            if len(rest) < MIN_COMPOUND_PART or (len(rest) == 3 and rest[1] == "e"):
                 continue
-            head = first.fresh_syllables()
-            tail = second.fresh_syllables()
+            second = _known(rest, lex)
+            if second is None:
+                continue
+            head = [Syllable(phones=list(s.phones), stress=s.stress) for s in head_syllables]
+            tail = second[0]
+            destress([s for s in head if s.stress == 2])
+            for syllable in tail:
+                if syllable.stress == 2:
+                    destress([syllable])
             for syllable in tail:
                 if syllable.stress == 1:
                     syllable.stress = 2

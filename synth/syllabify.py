@@ -611,3 +611,64 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
     accent = choose_accent(word, syllables)
     return syllables, accent, switched
 
+
+
+# --------------------------------------------------------------------------------------------------
+# Inflection and compounding of known words
+
+
+@dataclass(frozen=True)
+class Inflection:
+    ending: str
+    after: str  # "C" after a consonant letter, "V" after a vowel letter (unstressed last syllable)
+    accent: int | None  # None = keep the base word's accent
+    phones: tuple[str, ...]
+
+
+@lru_cache(maxsize=1)
+def inflection_rules() -> tuple[Inflection, ...]:
+    """The endings of ``rules/inflection.txt``, longest first."""
+    path = rule_file("inflection.txt")
+    rules = []
+    for number, line in _rule_lines("inflection.txt"):
+        parts = line.split()
+        if len(parts) < 4 or parts[1] not in ("C", "V") or parts[2] not in ("1", "2", "keep"):
+            raise IntraoralError(f"{path}:{number}:1: expected 'ending C|V 1|2|keep phones...'")
+        for p in parts[3:]:
+            if not phoneset.is_phone(p):
+                raise IntraoralError(f"{path}:{number}:1: {p!r} is not a phone of the set")
+        rules.append(Inflection(parts[0], parts[1], None if parts[2] == "keep" else int(parts[2]),
+                                tuple(parts[3:])))
+    return tuple(sorted(rules, key=lambda r: len(r.ending), reverse=True))
+
+
+def flatten(syllables: list[Syllable]) -> tuple[list[str], list[int]]:
+    """Phones of the syllables in order, with each vowel's syllable stress (0 on consonants)."""
+    phones: list[str] = []
+    stresses: list[int] = []
+    for s in syllables:
+        for p in s.phones:
+            phones.append(p)
+            stresses.append(s.stress if is_vowel(p) else 0)
+    return phones, stresses
+
+
+def destress(syllables: list[Syllable]) -> None:
+    """Make stressed syllables unstressed, in place: long vowels and long consonants become short
+    (the first part of a compound that is itself a compound loses its secondary stress)."""
+    shorten = repair_rules()["shorten"]
+    for s in syllables:
+        if s.stress:
+            s.stress = 0
+            s.phones = [shorten.get((p,), (phoneset.shorten(p) if not is_vowel(p) and is_long(p) else p,))[0]
+                        for p in s.phones]
+
+
+def without_final_a(syllables: list[Syllable]) -> list[Syllable] | None:
+    """The syllables of a word ending in an unstressed -a with that a taken off and its consonants
+    moved into the previous syllable's coda (skola -> skuːl, flicka -> flɪkː); ``None`` otherwise."""
+    if len(syllables) < 2 or syllables[-1].stress or syllables[-1].phones[-1] != "a":
+        return None
+    head = [Syllable(phones=list(s.phones), stress=s.stress) for s in syllables[:-1]]
+    head[-1].phones.extend(syllables[-1].phones[:-1])
+    return head

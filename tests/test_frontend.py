@@ -150,9 +150,9 @@ def test_connected_speech_retroflexion_across_words():
 
 def test_espeak_words_get_repaired_rt_and_sx():
     # words not in the lexicon: espeak-ng gives 'k ˈɔ t' style output and sx
-    for word in ("morfar", "kortare", "sjukdom", "skjortor"):
+    for word in ("morfar", "kortaste", "sjukdom", "skjortor"):
         assert word not in lexicon.project_lexicon()
-    u = analyse("kortare skjortor sjukdom")
+    u = analyse("kortaste skjortor sjukdom")
     assert u.words[0].phones[:3] == ["k", "ɔ", "ʈː"]
     assert u.words[1].phones[0] == "ɧ"
     assert u.words[2].phones[0] == "ɧ"
@@ -266,7 +266,7 @@ def test_unknown_compounds_of_lexicon_words():
         assert word not in lexicon.project_lexicon()
     u = analyse("dagbok framtid hemland bilden")
     assert format_utterance(u) == "²ˈdɑːɡ.ˌbuːk ²ˈframː.ˌtiːd ²ˈhɛmː.ˌlanːd ˈbɪlː.dən\n"
-    assert [w.source for w in u.words] == ["compound", "compound", "compound", "espeak"]  # bil+den: den is unaccented
+    assert [w.source for w in u.words] == ["compound", "compound", "compound", "inflected"]  # bild+en, not bil+den
 
 
 def test_random_latin_letter_words_all_get_valid_pronunciations():
@@ -294,8 +294,8 @@ def test_random_latin_letter_words_all_get_valid_pronunciations():
     ("skrivit", "²ˈskriː.vɪt"),       # [short-suffixes]: espeak-ng's long iː in -it is shortened
     ("hörn", "ˈhœːɳ"),                # long vowel before a fused ɳ keeps the lowered quality
     ("skjuta", "²ˈɧʉː.ta"),           # [spelling-initial] skj: espeak-ng says ɕ
-    ("kortare", "²ˈkɔʈː.a.rə"),       # r restored before t from the spelling, then fused
-    ("polisen", "pʊ.ˈliː.sən"),       # [pretonic-o]
+    ("kortaste", "²ˈkɔʈː.a.stə"),     # r restored before t from the spelling, then fused
+    ("projekt", "prʊ.ˈɧɛkːt"),        # [pretonic-o]
 ], ids=lambda v: v if v.isalpha() else "")
 def test_repair_rules_on_words_outside_the_lexicon(word, expected):
     assert word not in lexicon.project_lexicon()
