@@ -244,7 +244,7 @@ class AccentRule:
 @lru_cache(maxsize=1)
 def accent_rules() -> tuple[AccentRule, ...]:
     """The rules of ``rules/accent.txt`` in order."""
-    known = {"unstressed", "syllables", "primary", "compound", "ending", "prefix"}
+    known = {"unstressed", "syllables", "primary", "compound", "ending", "prefix", "quantity"}
     rules = []
     path = rule_file("accent.txt")
     for number, line in _rule_lines("accent.txt"):
@@ -340,7 +340,8 @@ def choose_accent(spelling: str, syllables: list[Syllable]) -> int | None:
     stresses = [s.stress for s in syllables]
     primary = stresses.index(1) if 1 in stresses else None
     for rule in accent_rules():
-        if all(_condition_holds(key, value, spelling, stresses, primary) for key, value in rule.conditions):
+        if all(_condition_holds(key, value, spelling, stresses, primary, syllables)
+               for key, value in rule.conditions):
             accent = rule.accent
             if accent == 2 and (primary is None or primary == len(syllables) - 1):
                 accent = 1 if primary is not None else None
@@ -350,7 +351,7 @@ def choose_accent(spelling: str, syllables: list[Syllable]) -> int | None:
     return 1 if primary is not None else None
 
 
-def _condition_holds(key, value, spelling, stresses, primary) -> bool:
+def _condition_holds(key, value, spelling, stresses, primary, syllables) -> bool:
     if key == "unstressed":
         return primary is None
     if primary is None:
@@ -366,6 +367,10 @@ def _condition_holds(key, value, spelling, stresses, primary) -> bool:
         return spelling.endswith(tuple(value.split(",")))
     if key == "prefix":
         return spelling.startswith(tuple(value.split(",")))
+    if key == "quantity":
+        stressed = syllables[primary]
+        long_vowel = is_long(stressed.phones[vowel_index(stressed)])
+        return (value == "vowel") == long_vowel
     return False
 
 
@@ -441,6 +446,33 @@ def _lower_before_r(phones: list[str]) -> None:
             new = rules.get((phones[i],))
             if new:
                 phones[i] = new[0]
+
+
+def _lower_before_retroflex(phones: list[str]) -> None:
+    """The ``[before-r]`` lowering before a retroflex espeak-ng wrote without its r (värst, person:
+    ɛ -> æ): a retroflex is always an r + dental, so the vowel before it stands before r."""
+    rules = repair_rules()["before-r"]
+    retroflexes = {v[0] for v in repair_rules()["retroflex"].values()}
+    for i in range(len(phones) - 1):
+        if phoneset.base_symbol(phones[i + 1]) in retroflexes:
+            new = rules.get((phones[i],))
+            if new:
+                phones[i] = new[0]
+
+
+_PLURAL_OR = {"or": 1, "ors": 1, "orna": 2, "ornas": 2}
+
+
+def _plural_or(word: str, syllables: list[Syllable]) -> None:
+    """``[plural-or]``: the o of an unstressed plural ending -or, -orna (flickor, skjortor,
+    stjärnorna) is ʊ; espeak-ng writes ɔ."""
+    rule = repair_rules()["plural-or"]
+    for ending, back in _PLURAL_OR.items():
+        if word.endswith(ending) and len(syllables) > back:
+            syllable = syllables[-back]
+            v = vowel_index(syllable)
+            if not syllable.stress and (syllable.phones[v],) in rule:
+                syllable.phones[v] = rule[(syllable.phones[v],)][0]
 
 
 def _restore_rt(word: str, phones: list[str], stresses: list[int]) -> None:
@@ -554,6 +586,7 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
     _restore_rt(word, phones, stresses)
     _lower_before_r(phones)
     fused = retroflex_fusion(phones, stresses)
+    _lower_before_retroflex(phones)
     long_before = rules["long-before-retroflex"]
     for i in fused:
         v = i - 1
@@ -581,6 +614,16 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
         for i in vowels:
             stresses[i] = 0
         stresses[vowels[-1]] = 1
+    ending = max((e for e in stress_endings()["ending-stress"] if word.endswith(e)), key=len, default="")
+    back = sum(c in _VOWEL_LETTERS for c in ending)
+    if ending and len(vowels) > back:
+        for i in vowels:
+            stresses[i] = 0
+        stresses[vowels[-back]] = 1
+    primary = stresses.index(1)
+    for i in vowels:
+        if i < primary and stresses[i] == 2:
+            stresses[i] = 0  # espeak-ng's secondary stress before the primary (ˌsituaˈtion): Swedish has none
     _pretonic_o(word, phones, stresses)
     primary = stresses.index(1)
     schwa = rules["pretonic-schwa"]
@@ -596,17 +639,19 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
         if v == len(last.phones) - 1:
             last.stress = 0  # espeak-ng's rhythmic secondary stress on an open last syllable (människa)
     short_suffix = _ends_in_short_suffix(word)
-    for syllable in syllables:
+    first_stressed = next(k for k, syl in enumerate(syllables) if syl.stress)
+    for position, syllable in enumerate(syllables):
         v = vowel_index(syllable)
         if syllable.stress and (syllable.phones[v],) in schwa:
             syllable.phones[v] = schwa[(syllable.phones[v],)][0]
         elif not syllable.stress and is_long(syllable.phones[v]):
             coda = syllable.phones[v + 1:]
-            if coda and coda != ["r"] and not (short_suffix and syllable is last):
+            if coda and coda != ["r"] and not (short_suffix and syllable is last) and position > first_stressed:
                 syllable.stress = 2  # a closed long syllable keeps its length: a compound part (-het, -lek)
             else:
                 syllable.phones[v] = shorten[(syllable.phones[v],)][0]
     _reduce_final(syllables)
+    _plural_or(word, syllables)
     enforce_quantity(syllables)
     accent = choose_accent(word, syllables)
     return syllables, accent, switched
