@@ -23,6 +23,7 @@ import contextlib
 import gc
 import os
 import unicodedata
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
@@ -65,8 +66,21 @@ def _espeak_analysis(words: set[str]) -> None:
             compounds[word] = found
             _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in found[0]), found[1], source)
     missing = [w for w in missing if w not in compounds]
-    tokens = phonemize_words(missing) if missing else {}
+    splits = {}
     for word in missing:
+        split = _half_known_split(word, lex)
+        if split is not None:
+            splits[word] = split
+    parts = {split.unknown for split in splits.values()}
+    tokens = phonemize_words(list(dict.fromkeys(missing + sorted(parts)))) if missing else {}
+    for word in missing:
+        split = splits.get(word)
+        if split is not None:
+            found = _join_half_known(split, tokens[split.unknown])
+            if found is not None:
+                _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in found[0]), found[1],
+                                          "compound")
+                continue
         syllables, accent, switched = from_espeak(word, tokens[word])
         if not syllables:
             syllables, accent = _spelt(word)
@@ -149,15 +163,7 @@ def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
         return None  # a loanword ending (lek+tio+n is lektion, not a compound)
     n = len(word)
     for cut in range(n - MIN_COMPOUND_PART, MIN_COMPOUND_PART - 1, -1):
-        first_spelling = word[:cut]
-        entry = lex.get(first_spelling)
-        head_syllables = None
-        if entry is not None and entry.accent is not None:
-            head_syllables = entry.fresh_syllables()
-        else:
-            entry = lex.get(first_spelling + "a")
-            if entry is not None and entry.accent == 2:
-                head_syllables = without_final_a(entry.fresh_syllables())
+        head_syllables = _head_part(word[:cut], lex)
         if head_syllables is None:
             continue
         for link in ("", "s"):
@@ -171,22 +177,112 @@ def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
             second = _known(rest, lex)
             if second is None:
                 continue
-            head = [Syllable(phones=list(s.phones), stress=s.stress) for s in head_syllables]
-            tail = second[0]
-            destress([s for s in head if s.stress == 2])
-            for syllable in tail:
-                if syllable.stress == 2:
-                    destress([syllable])
-            for syllable in tail:
-                if syllable.stress == 1:
-                    syllable.stress = 2
-            if link:
-                head[-1].phones.append(link)
-            _fuse_joint(head, tail)
-            syllables = head + tail
-            enforce_quantity(syllables)
-            return syllables, 2
+            return _join_compound(head_syllables, link, second[0])
     return None
+
+
+def _head_part(spelling: str, lex: dict) -> list[Syllable] | None:
+    """The syllables of a known first compound part: an accented lexicon word, or a lexicon word in
+    unstressed -a (accent 2) without its -a (skola -> skol-)."""
+    entry = lex.get(spelling)
+    if entry is not None and entry.accent is not None:
+        return entry.fresh_syllables()
+    entry = lex.get(spelling + "a")
+    if entry is not None and entry.accent == 2:
+        return without_final_a(entry.fresh_syllables())
+    return None
+
+
+def _join_compound(head_syllables: list[Syllable], link: str, tail: list[Syllable]) -> tuple[list[Syllable], int]:
+    """Two parts joined as a Swedish compound: primary stress on the first part (its secondary ones
+    dropped), the second part's primary made secondary (its secondary ones dropped), the linking
+    phone, r + dental fused at the joint, quantity, accent 2."""
+    head = [Syllable(phones=list(s.phones), stress=s.stress) for s in head_syllables]
+    tail = [Syllable(phones=list(s.phones), stress=s.stress) for s in tail]
+    destress([s for s in head if s.stress == 2])
+    destress([s for s in tail if s.stress == 2])
+    for syllable in tail:
+        if syllable.stress == 1:
+            syllable.stress = 2
+    if link:
+        head[-1].phones.append(link)
+    _fuse_joint(head, tail)
+    syllables = head + tail
+    enforce_quantity(syllables)
+    return syllables, 2
+
+
+NOT_A_SECOND_PART = ("lig", "ning", "het", "skap", "sam", "bar", "dom", "nad", "lek", "tion", "sion")
+"""Beginnings of a remainder that make it a suffix rather than a word (barn+s+lig, tid+ning): a
+word is not split before them when its second part has to come from espeak-ng."""
+
+INITIAL_LETTER_PAIRS = frozenset(
+    "bl br dj dr fj fl fr gl gn gr hj hv kl kn kr kv lj mj nj pj pl pr sc sj sk sl sm sn sp st sv "
+    "tj tr tv vr ch th".split())
+"""Two consonant letters a Swedish word may begin with (a part for espeak-ng must begin with a
+vowel after its first letter or with one of these: sju+kdom is not a split)."""
+
+MIN_UNKNOWN_PART = 4
+"""Fewest letters of the part espeak-ng must pronounce when only one part of a compound is known."""
+
+
+@dataclass(frozen=True)
+class HalfKnownSplit:
+    """A compound with one known part and one part for espeak-ng (``unknown``)."""
+
+    known: tuple[Syllable, ...]
+    known_first: bool
+    link: str
+    unknown: str
+
+
+def _half_known_split(word: str, lex: dict) -> HalfKnownSplit | None:
+    """A split of an unknown word into a known part (:func:`_head_part` first, or a lexicon or
+    inflected word second) and a part of 4+ letters for espeak-ng: sko(la)+väska, bok+handel,
+    bord+s+lampa; klass+rum. The longest known first part wins; a known second part is tried only
+    when no first part is known. The espeak-ng part must begin (after the first part) with a
+    consonant letter and not with a suffix of :data:`NOT_A_SECOND_PART`; words ending as loanwords
+    (``rules/stress.txt``) are not split."""
+    if word.endswith(final_stress_endings()):
+        return None
+    n = len(word)
+    for cut in range(n - MIN_UNKNOWN_PART, MIN_COMPOUND_PART - 1, -1):
+        head = _head_part(word[:cut], lex)
+        if head is None:
+            continue
+        for link in ("", "s"):
+            rest = word[cut:]
+            if link:
+                if not rest.startswith(link):
+                    continue
+                rest = rest[1:]
+            if (len(rest) < MIN_UNKNOWN_PART or rest[0] in _VOWEL_LETTERS
+                    or (rest[1] not in _VOWEL_LETTERS and rest[:2] not in INITIAL_LETTER_PAIRS)
+                    or rest.startswith(NOT_A_SECOND_PART) or (rest.startswith("s") and rest[1:].startswith(NOT_A_SECOND_PART))):
+                continue
+            return HalfKnownSplit(tuple(head), True, link, rest)
+    for cut in range(MIN_UNKNOWN_PART, n - MIN_COMPOUND_PART + 1):
+        first, rest = word[:cut], word[cut:]
+        if first[-1] in _VOWEL_LETTERS or not any(c in _VOWEL_LETTERS for c in first):
+            continue
+        if len(rest) == 3 and rest[1] == "e":
+            continue
+        tail = _known(rest, lex)
+        if tail is not None:
+            return HalfKnownSplit(tuple(tail[0]), False, "", first)
+    return None
+
+
+def _join_half_known(split: HalfKnownSplit, tokens: tuple[str, ...]) -> tuple[list[Syllable], int] | None:
+    """The compound of a :class:`HalfKnownSplit` once espeak-ng has read its unknown part; ``None``
+    when that part comes out without a stressed syllable."""
+    syllables, _, switched = from_espeak(split.unknown, tokens)
+    if not syllables or switched or not any(s.stress == 1 for s in syllables):
+        return None
+    known = [Syllable(phones=list(s.phones), stress=s.stress) for s in split.known]
+    if split.known_first:
+        return _join_compound(known, split.link, syllables)
+    return _join_compound(syllables, "", known)
 
 
 def _fuse_joint(left: list[Syllable], right: list[Syllable]) -> None:

@@ -448,6 +448,17 @@ def _lower_before_r(phones: list[str]) -> None:
                 phones[i] = new[0]
 
 
+def _long_vowel_before_single_consonant(syllable: Syllable) -> None:
+    """A stressed final vowel spelt with a single consonant after it is long (soldat: espeak-ng
+    writes a short a): ``[lengthen]``, and a long consonant after it is shortened."""
+    v = vowel_index(syllable)
+    longer = repair_rules()["lengthen"].get((syllable.phones[v],))
+    if longer:
+        syllable.phones[v] = longer[0]
+        for k in range(v + 1, len(syllable.phones)):
+            syllable.phones[k] = phoneset.shorten(syllable.phones[k]) if is_long(syllable.phones[k]) else syllable.phones[k]
+
+
 def _lower_before_retroflex(phones: list[str]) -> None:
     """The ``[before-r]`` lowering before a retroflex espeak-ng wrote without its r (värst, person:
     ɛ -> æ): a retroflex is always an r + dental, so the vowel before it stands before r."""
@@ -610,7 +621,8 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
     if not seen:
         stresses[next(i for i, s in enumerate(stresses) if s)] = 1
     vowels = [i for i, p in enumerate(phones) if is_vowel(p)]
-    if len(vowels) >= 2 and word.endswith(final_stress_endings()) and stresses[vowels[-1]] != 1:
+    final_stress = len(vowels) >= 2 and word.endswith(final_stress_endings())
+    if final_stress and stresses[vowels[-1]] != 1:
         for i in vowels:
             stresses[i] = 0
         stresses[vowels[-1]] = 1
@@ -652,6 +664,8 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
                 syllable.phones[v] = shorten[(syllable.phones[v],)][0]
     _reduce_final(syllables)
     _plural_or(word, syllables)
+    if final_stress and syllables[-1].stress == 1 and word[-1] in _CONSONANT_LETTERS and word[-2] in _VOWEL_LETTERS:
+        _long_vowel_before_single_consonant(syllables[-1])
     enforce_quantity(syllables)
     accent = choose_accent(word, syllables)
     return syllables, accent, switched
