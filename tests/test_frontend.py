@@ -311,3 +311,24 @@ def test_later_user_lexicon_wins(tmp_path):
     assert format_utterance(analyse("flicka", user_lexicons=[first, second])) == "²ˈfliː.ka\n"
     assert format_utterance(analyse("flicka", user_lexicons=[second, first])) == "ˈflɪkː.a\n"
     assert format_utterance(analyse("flicka")) == "²ˈflɪkː.a\n"
+
+
+def test_inflected_forms_of_lexicon_words():
+    """rules/inflection.txt: lexicon word + ending, syllabified again, with the ending's accent."""
+    for word in ("borden", "gatorna", "hundens", "kortare"):
+        assert word not in lexicon.project_lexicon()
+    u = analyse("borden gatorna hundens kortare")
+    assert format_utterance(u) == "ˈbuː.ɖən ²ˈɡɑː.tʊ.ɳa ˈhɵnː.dəns ²ˈkɔʈː.a.rə\n"
+    assert {w.source for w in u.words} == {"inflected"}
+
+
+def test_compounds_with_one_part_from_espeak():
+    """A known first part (skol- from skola) + a part only espeak-ng knows is still a compound;
+    suffixes and impossible initial clusters do not make a split (sju+kdom, barn+slig)."""
+    for word in ("skolväska", "bokhandel", "sjukdom", "barnslig"):
+        assert word not in lexicon.project_lexicon()
+    u = analyse("skolväska bokhandel sjukdom barnslig")
+    texts = format_utterance(u).split()
+    assert texts[:2] == ["²ˈskuːl.ˌvɛsː.ka", "²ˈbuːk.ˌhanː.dəl"]
+    assert [w.source for w in u.words] == ["compound", "compound", "espeak", "espeak"]
+    assert u.words[2].phones[:3] == ["ɧ", "ʉː", "k"]
