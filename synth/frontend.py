@@ -33,7 +33,8 @@ from synth.errors import IntraoralError
 from synth.espeak_phonemes import phonemize_words
 from synth.normalise import normalise
 from synth.syllabify import (destress, enforce_quantity, final_stress_endings, flatten, format_word, from_espeak, inflection_rules,
-                              repair_rules, stresses_primary, syllabify, without_final_a)
+                              repair_rules, retroflex_fusion, stresses_primary, syllabify,
+                              without_final_a)
 from synth.types import Syllable, Utterance, Word
 
 _espeak_analyses: dict[str, tuple[tuple[tuple[tuple[str, ...], int], ...], int | None, str]] = {}
@@ -114,9 +115,14 @@ def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
         if not word.endswith(rule.ending):
             continue
         stem = word[:-len(rule.ending)]
-        candidates = [stem]
-        if rule.ending[0] in _VOWEL_LETTERS:
-            candidates.append(stem + "a")
+        if not stem:
+            continue
+        if rule.after in ("S", "T"):
+            candidates = [stem + "a"]
+        elif rule.ending[0] in _VOWEL_LETTERS:
+            candidates = [stem, stem + "a", stem + "e"]
+        else:
+            candidates = [stem]
         for base in candidates:
             entry = lex.get(base)
             if entry is None or entry.accent is None or len(base) < MIN_COMPOUND_PART:
@@ -127,15 +133,17 @@ def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 if syllables is None:
                     continue
             last_letter_vowel = stem[-1] in _VOWEL_LETTERS
-            if rule.after == "C" and last_letter_vowel:
+            if rule.after in ("C", "S", "T") and last_letter_vowel:
                 continue
             if rule.after == "V" and (not last_letter_vowel or syllables[-1].stress):
                 continue
             phones, stresses = flatten(syllables)
-            if phones[-1] == "r" and rule.phones[0] in ("t", "d", "n", "s", "l"):
-                continue  # r + dental at the joint: leave such words to espeak-ng and the repairs
+            if rule.after == "T":
+                shorten = repair_rules()["shorten"]
+                phones = [shorten.get((p,), (p,))[0] if st else p for p, st in zip(phones, stresses)]
             phones += list(rule.phones)
             stresses += [0] * len(rule.phones)
+            retroflex_fusion(phones, stresses)
             result = syllabify(phones, stresses)
             enforce_quantity(result)
             accent = rule.accent if rule.accent is not None else entry.accent
@@ -187,9 +195,10 @@ def _head_part(spelling: str, lex: dict) -> list[Syllable] | None:
     entry = lex.get(spelling)
     if entry is not None and entry.accent is not None:
         return entry.fresh_syllables()
-    entry = lex.get(spelling + "a")
-    if entry is not None and entry.accent == 2:
-        return without_final_a(entry.fresh_syllables())
+    for vowel in ("a", "e"):
+        entry = lex.get(spelling + vowel)
+        if entry is not None and entry.accent == 2:
+            return without_final_a(entry.fresh_syllables())
     return None
 
 
@@ -263,7 +272,8 @@ def _half_known_split(word: str, lex: dict) -> HalfKnownSplit | None:
             return HalfKnownSplit(tuple(head), True, link, rest)
     for cut in range(MIN_UNKNOWN_PART, n - MIN_COMPOUND_PART + 1):
         first, rest = word[:cut], word[cut:]
-        if first[-1] in _VOWEL_LETTERS or not any(c in _VOWEL_LETTERS for c in first):
+        if (first[-1] in _VOWEL_LETTERS or rest[0] in _VOWEL_LETTERS
+                or not any(c in _VOWEL_LETTERS for c in first)):
             continue
         if len(rest) == 3 and rest[1] == "e":
             continue

@@ -592,8 +592,11 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
         return [], None, switched
     rules = repair_rules()
     for (letters, phone), replacement in rules["spelling-initial"].items():
-        if word.startswith(letters) and phones[0] == phone:
-            phones[0] = replacement[0]
+        if word.startswith(letters) and phones[0] == phone and len(phones) > 1:
+            if replacement:
+                phones[0] = replacement[0]
+            else:
+                del phones[0], stresses[0]
     _restore_rt(word, phones, stresses)
     _lower_before_r(phones)
     fused = retroflex_fusion(phones, stresses)
@@ -679,7 +682,8 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
 @dataclass(frozen=True)
 class Inflection:
     ending: str
-    after: str  # "C" after a consonant letter, "V" after a vowel letter (unstressed last syllable)
+    after: str  # C after a consonant letter, V after a vowel letter (unstressed last syllable),
+    # S after the stem of a lexicon word in -a (the -a taken off), T the same with the stressed vowel shortened
     accent: int | None  # None = keep the base word's accent
     phones: tuple[str, ...]
 
@@ -691,8 +695,8 @@ def inflection_rules() -> tuple[Inflection, ...]:
     rules = []
     for number, line in _rule_lines("inflection.txt"):
         parts = line.split()
-        if len(parts) < 4 or parts[1] not in ("C", "V") or parts[2] not in ("1", "2", "keep"):
-            raise IntraoralError(f"{path}:{number}:1: expected 'ending C|V 1|2|keep phones...'")
+        if len(parts) < 4 or parts[1] not in ("C", "V", "S", "T") or parts[2] not in ("1", "2", "keep"):
+            raise IntraoralError(f"{path}:{number}:1: expected 'ending C|V|S|T 1|2|keep phones...'")
         for p in parts[3:]:
             if not phoneset.is_phone(p):
                 raise IntraoralError(f"{path}:{number}:1: {p!r} is not a phone of the set")
@@ -724,9 +728,10 @@ def destress(syllables: list[Syllable]) -> None:
 
 
 def without_final_a(syllables: list[Syllable]) -> list[Syllable] | None:
-    """The syllables of a word ending in an unstressed -a with that a taken off and its consonants
-    moved into the previous syllable's coda (skola -> skuːl, flicka -> flɪkː); ``None`` otherwise."""
-    if len(syllables) < 2 or syllables[-1].stress or syllables[-1].phones[-1] != "a":
+    """The syllables of a word ending in an unstressed -a or -e (ə) with that vowel taken off and its
+    consonants moved into the previous syllable's coda (skola -> skuːl, flicka -> flɪkː, pojke ->
+    pɔjːk); ``None`` otherwise."""
+    if len(syllables) < 2 or syllables[-1].stress or syllables[-1].phones[-1] not in ("a", "ə"):
         return None
     head = [Syllable(phones=list(s.phones), stress=s.stress) for s in syllables[:-1]]
     head[-1].phones.extend(syllables[-1].phones[:-1])

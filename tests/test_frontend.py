@@ -291,7 +291,7 @@ def test_random_latin_letter_words_all_get_valid_pronunciations():
 
 @pytest.mark.parametrize("word, expected", [
     ("natur", "na.ˈtʉːr"),            # [final-stress] of rules/stress.txt: espeak-ng stresses na-
-    ("skrivit", "²ˈskriː.vɪt"),       # [short-suffixes]: espeak-ng's long iː in -it is shortened
+    ("sprungit", "²ˈsprɵŋː.ɪt"),      # [short-suffixes]: espeak-ng's long iː in -it is shortened
     ("hörn", "ˈhœːɳ"),                # long vowel before a fused ɳ keeps the lowered quality
     ("skjuta", "²ˈɧʉː.ta"),           # [spelling-initial] skj: espeak-ng says ɕ
     ("kortaste", "²ˈkɔʈː.a.stə"),     # r restored before t from the spelling, then fused
