@@ -459,6 +459,42 @@ def _long_vowel_before_single_consonant(syllable: Syllable) -> None:
             syllable.phones[k] = phoneset.shorten(syllable.phones[k]) if is_long(syllable.phones[k]) else syllable.phones[k]
 
 
+_SINGLE_FINAL = set("bdfgklprstv")
+"""Consonant letters after which a stressed word-final vowel letter is long (vas, hat, tak); m and n
+are left out (dum, hem are short), and so are j and x."""
+_SINGLE_MEDIAL = _SINGLE_FINAL | set("mn")
+_LONG_BY_LETTER = {("e", "ɛ"): "eː"}
+
+
+def _long_before_single_consonant(word: str, phones: list[str], stresses: list[int]) -> None:
+    """Spelling quantity for the primary-stressed vowel, where espeak-ng writes it short: a vowel letter
+    followed by one consonant letter and then a vowel letter (kaka, gata) or the end of the word
+    (vas, hat) is long, by ``[lengthen]`` (short e -> eː). The o is left alone (its long vowel is
+    uː or oː), and so is a vowel before r (lowered qualities). Spelling and phones are aligned by vowels."""
+    letters = [i for i, c in enumerate(word) if c in _VOWEL_LETTERS]
+    vowels = [i for i, p in enumerate(phones) if is_vowel(p)]
+    if len(letters) != len(vowels) or 1 not in stresses:
+        return
+    k = vowels.index(stresses.index(1))
+    pos, v = letters[k], vowels[k]
+    letter = word[pos]
+    if letter == "o" or is_long(phones[v]) or pos + 1 >= len(word):
+        return
+    after = word[pos + 1:]
+    if len(after) == 1:
+        ok = after in _SINGLE_FINAL
+    else:
+        ok = after[0] in _SINGLE_MEDIAL and after[1] in _VOWEL_LETTERS
+    if not ok or after[0] == "r":
+        return
+    longer = _LONG_BY_LETTER.get((letter, phones[v])) or repair_rules()["lengthen"].get((phones[v],), (None,))[0]
+    if longer is None:
+        return
+    phones[v] = longer
+    if v + 1 < len(phones) and not is_vowel(phones[v + 1]) and is_long(phones[v + 1]):
+        phones[v + 1] = phoneset.shorten(phones[v + 1])
+
+
 def _lower_before_retroflex(phones: list[str]) -> None:
     """The ``[before-r]`` lowering before a retroflex espeak-ng wrote without its r (värst, person:
     ɛ -> æ): a retroflex is always an r + dental, so the vowel before it stands before r."""
@@ -640,6 +676,7 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
         if i < primary and stresses[i] == 2:
             stresses[i] = 0  # espeak-ng's secondary stress before the primary (ˌsituaˈtion): Swedish has none
     _pretonic_o(word, phones, stresses)
+    _long_before_single_consonant(word, phones, stresses)
     primary = stresses.index(1)
     schwa = rules["pretonic-schwa"]
     for i in vowels:
