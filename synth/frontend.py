@@ -137,6 +137,8 @@ def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 continue
             if rule.after == "V" and (not last_letter_vowel or syllables[-1].stress):
                 continue
+            if rule.after == "E" and not base.endswith(("er", "el")):
+                continue
             phones, stresses = flatten(syllables)
             if rule.after == "T":
                 shorten = repair_rules()["shorten"]
@@ -232,7 +234,8 @@ INITIAL_LETTER_PAIRS = frozenset(
 vowel after its first letter or with one of these: sju+kdom is not a split)."""
 
 MIN_UNKNOWN_PART = 4
-"""Fewest letters of the part espeak-ng must pronounce when only one part of a compound is known."""
+"""Fewest letters of the part espeak-ng must pronounce when only one part of a compound is known
+(one fewer after a first part of two or more syllables: sommar+lov)."""
 
 
 @dataclass(frozen=True)
@@ -255,7 +258,7 @@ def _half_known_split(word: str, lex: dict) -> HalfKnownSplit | None:
     if word.endswith(final_stress_endings()):
         return None
     n = len(word)
-    for cut in range(n - MIN_UNKNOWN_PART, MIN_COMPOUND_PART - 1, -1):
+    for cut in range(n - MIN_UNKNOWN_PART + 1, MIN_COMPOUND_PART - 1, -1):
         head = _head_part(word[:cut], lex)
         if head is None:
             continue
@@ -265,7 +268,8 @@ def _half_known_split(word: str, lex: dict) -> HalfKnownSplit | None:
                 if not rest.startswith(link):
                     continue
                 rest = rest[1:]
-            if (len(rest) < MIN_UNKNOWN_PART or rest[0] in _VOWEL_LETTERS
+            shortest = MIN_UNKNOWN_PART - 1 if len(head) >= 2 else MIN_UNKNOWN_PART
+            if (len(rest) < shortest or rest[0] in _VOWEL_LETTERS
                     or (rest[1] not in _VOWEL_LETTERS and rest[:2] not in INITIAL_LETTER_PAIRS)
                     or rest.startswith(NOT_A_SECOND_PART) or (rest.startswith("s") and rest[1:].startswith(NOT_A_SECOND_PART))):
                 continue

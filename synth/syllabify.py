@@ -495,6 +495,15 @@ def _long_before_single_consonant(word: str, phones: list[str], stresses: list[i
         phones[v + 1] = phoneset.shorten(phones[v + 1])
 
 
+def _short_before_j(phones: list[str], stresses: list[int]) -> None:
+    """``[before-j]``: a stressed vowel right before j in the same word is short (tröja, höja:
+    espeak-ng writes øː); quantity then makes the j long (²ˈtrœjː.a)."""
+    rules = repair_rules()["before-j"]
+    for i in range(len(phones) - 1):
+        if stresses[i] and phones[i + 1] == "j" and (phones[i],) in rules:
+            phones[i] = rules[(phones[i],)][0]
+
+
 def _lower_before_retroflex(phones: list[str]) -> None:
     """The ``[before-r]`` lowering before a retroflex espeak-ng wrote without its r (värst, person:
     ɛ -> æ): a retroflex is always an r + dental, so the vowel before it stands before r."""
@@ -635,6 +644,7 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
                 del phones[0], stresses[0]
     _restore_rt(word, phones, stresses)
     _lower_before_r(phones)
+    _short_before_j(phones, stresses)
     fused = retroflex_fusion(phones, stresses)
     _lower_before_retroflex(phones)
     long_before = rules["long-before-retroflex"]
@@ -720,7 +730,8 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
 class Inflection:
     ending: str
     after: str  # C after a consonant letter, V after a vowel letter (unstressed last syllable),
-    # S after the stem of a lexicon word in -a (the -a taken off), T the same with the stressed vowel shortened
+    # S after the stem of a lexicon word in -a (the -a taken off), T the same with the stressed vowel
+    # shortened, E after a lexicon word in -er or -el
     accent: int | None  # None = keep the base word's accent
     phones: tuple[str, ...]
 
@@ -732,8 +743,8 @@ def inflection_rules() -> tuple[Inflection, ...]:
     rules = []
     for number, line in _rule_lines("inflection.txt"):
         parts = line.split()
-        if len(parts) < 4 or parts[1] not in ("C", "V", "S", "T") or parts[2] not in ("1", "2", "keep"):
-            raise IntraoralError(f"{path}:{number}:1: expected 'ending C|V|S|T 1|2|keep phones...'")
+        if len(parts) < 4 or parts[1] not in ("C", "V", "S", "T", "E") or parts[2] not in ("1", "2", "keep"):
+            raise IntraoralError(f"{path}:{number}:1: expected 'ending C|V|S|T|E 1|2|keep phones...'")
         for p in parts[3:]:
             if not phoneset.is_phone(p):
                 raise IntraoralError(f"{path}:{number}:1: {p!r} is not a phone of the set")
