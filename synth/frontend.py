@@ -217,7 +217,7 @@ def _join_compound(head_syllables: list[Syllable], link: str, tail: list[Syllabl
             syllable.stress = 2
     if link:
         head[-1].phones.append(link)
-    _fuse_joint(head, tail)
+    _fuse_joint(head, tail, spread=True)
     syllables = head + tail
     enforce_quantity(syllables)
     return syllables, 2
@@ -299,14 +299,25 @@ def _join_half_known(split: HalfKnownSplit, tokens: tuple[str, ...]) -> tuple[li
     return _join_compound(syllables, "", known)
 
 
-def _fuse_joint(left: list[Syllable], right: list[Syllable]) -> None:
+def _fuse_joint(left: list[Syllable], right: list[Syllable], *, spread: bool = False) -> None:
     """r + t d n s l -> retroflex where two parts or words meet (in place); a long rː is left alone.
 
-    The r is taken up by the retroflex; dentals right after it become retroflex too (för stor)."""
+    The r is taken up by the retroflex; dentals right after it become retroflex too (för stor).
+    With ``spread`` (inside a compound), a retroflex ending the first part also turns the dentals
+    that begin the second part retroflex (barn + säng -> bɑːɳ.ˌʂɛŋː)."""
     rules = repair_rules()
     last = left[-1].phones
     first = right[0].phones
-    if last[-1] != "r" or not first:
+    if not first:
+        return
+    if spread and phoneset.base_symbol(last[-1]) in {v[0] for v in rules["retroflex"].values()}:
+        for k in range(len(first)):
+            new = rules["spread"].get((phoneset.base_symbol(first[k]),))
+            if not new:
+                break
+            first[k] = phoneset.lengthen(new[0]) if phoneset.is_long(first[k]) else new[0]
+        return
+    if last[-1] != "r":
         return
     target = rules["retroflex"].get(("r", phoneset.base_symbol(first[0])))
     if not target:

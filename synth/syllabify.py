@@ -495,6 +495,23 @@ def _long_before_single_consonant(word: str, phones: list[str], stresses: list[i
         phones[v + 1] = phoneset.shorten(phones[v + 1])
 
 
+def _spelling_final(word: str, phones: list[str], stresses: list[int]) -> None:
+    """``[spelling-final]``: where the spelling ends in the given letters and espeak-ng's last phones
+    are the given ones (length ignored), they are replaced (religion: ɡ ɪ uː n -> j uː n). The stress
+    espeak-ng put on any of the old vowels goes to the new vowel."""
+    for (letters, *old), new in repair_rules()["spelling-final"].items():
+        if not word.endswith(letters) or len(phones) < len(old):
+            continue
+        tail = phones[len(phones) - len(old):]
+        if [p.replace(phoneset.LENGTH_MARK, "") for p in tail] != [p.replace(phoneset.LENGTH_MARK, "") for p in old]:
+            continue
+        stress = max(stresses[len(phones) - len(old):])
+        del phones[len(phones) - len(old):], stresses[len(stresses) - len(old):]
+        phones.extend(new)
+        stresses.extend(stress if is_vowel(p) else 0 for p in new)
+        return
+
+
 def _short_before_j(phones: list[str], stresses: list[int]) -> None:
     """``[before-j]``: a stressed vowel right before j in the same word is short (tröja, höja:
     espeak-ng writes øː); quantity then makes the j long (²ˈtrœjː.a)."""
@@ -642,6 +659,7 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
                 phones[0] = replacement[0]
             else:
                 del phones[0], stresses[0]
+    _spelling_final(word, phones, stresses)
     _restore_rt(word, phones, stresses)
     _lower_before_r(phones)
     _short_before_j(phones, stresses)
@@ -701,6 +719,8 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
         if v == len(last.phones) - 1:
             last.stress = 0  # espeak-ng's rhythmic secondary stress on an open last syllable (människa)
     short_suffix = _ends_in_short_suffix(word)
+    if short_suffix and last.stress == 2 and len(syllables) > 1:
+        last.stress = 0  # an unstressed suffix (bollarnas: -nas) has no secondary stress
     first_stressed = next(k for k, syl in enumerate(syllables) if syl.stress)
     for position, syllable in enumerate(syllables):
         v = vowel_index(syllable)

@@ -96,4 +96,4 @@ def test_held_out_words_not_in_the_lexicon(capsys):
         print(f"\nheld-out words (not in the lexicon): {accuracy:.1%} of {len(HELD_OUT_CASES)} right; misses:")
         for m in misses:
             print("  " + m)
-    assert accuracy >= 0.90  # measured 92.0% (310 of 337); a small margin so regressions show
+    assert accuracy >= 0.91  # measured 93.1% (351 of 377); a small margin so regressions show
