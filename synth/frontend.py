@@ -120,7 +120,9 @@ def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
         if rule.after in ("S", "T"):
             candidates = [stem + "a"]
         elif rule.ending[0] in _VOWEL_LETTERS:
-            candidates = [stem, stem + "a", stem + "e"]
+            # a definite ending (accent kept) follows a dropped -e (pojk-en) but never a dropped -a:
+            # slut-et is the noun slut, not the verb sluta
+            candidates = [stem, stem + "e"] if rule.accent is None else [stem, stem + "a", stem + "e"]
         else:
             candidates = [stem]
         for base in candidates:
@@ -149,8 +151,8 @@ def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
             result = syllabify(phones, stresses)
             enforce_quantity(result)
             accent = rule.accent if rule.accent is not None else entry.accent
-            if len(syllables) == 1 and rule.accent is None:
-                accent = 1
+            if len(syllables) == 1 and rule.accent is None and base == stem:
+                accent = 1  # a monosyllable's definite form keeps accent 1 (handen); pojk(e)+en keeps 2
             primary = stresses_primary(result)
             if accent == 2 and primary == len(result) - 1:
                 accent = 1
@@ -182,18 +184,42 @@ def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 if not rest.startswith(link):
                     continue
                 rest = rest[len(link):]
-            if len(rest) < MIN_COMPOUND_PART or (len(rest) == 3 and rest[1] == "e"):
+            if len(rest) < MIN_COMPOUND_PART or not _plausible_joint(word[:cut] + link, rest):
                 continue
             second = _known(rest, lex)
-            if second is None:
+            if second is None or (rest not in lex and rest[0] in _VOWEL_LETTERS):
                 continue
             return _join_compound(head_syllables, link, second[0])
     return None
 
 
+NOT_A_LAST_PART = ("tio",)
+"""Lexicon words that end numbers and other words without being compound parts (fem+tio)."""
+
+UNSTRESSED_PREFIXES = ("för",)
+"""Prefixes that look like a first part but are unstressed (för+står is förstår, not a compound)."""
+
+
+def _plausible_joint(first: str, rest: str) -> bool:
+    """False for splits that are not compounds: a second part in :data:`NOT_A_LAST_PART`; a 3-letter
+    second part with e as its vowel (fin+ger) or made of a consonant + a supine or definite ending
+    (bli+vit, -en, -et); the same consonant letter on both sides of the joint after a single one
+    (kom+mun is kommun)."""
+    if rest in NOT_A_LAST_PART:
+        return False
+    if len(rest) == 3 and (rest[1] == "e" or rest[1:] in ("it", "et", "en", "ig")):
+        return False
+    if (len(first) >= 2 and first[-1] == rest[0] and first[-1] not in _VOWEL_LETTERS
+            and first[-2] in _VOWEL_LETTERS):
+        return False
+    return True
+
+
 def _head_part(spelling: str, lex: dict) -> list[Syllable] | None:
     """The syllables of a known first compound part: an accented lexicon word, or a lexicon word in
     unstressed -a (accent 2) without its -a (skola -> skol-)."""
+    if spelling in UNSTRESSED_PREFIXES:
+        return None
     entry = lex.get(spelling)
     if entry is not None and entry.accent is not None:
         return entry.fresh_syllables()

@@ -97,3 +97,33 @@ def test_held_out_words_not_in_the_lexicon(capsys):
         for m in misses:
             print("  " + m)
     assert accuracy >= 0.91  # measured 93.1% (351 of 377); a small margin so regressions show
+
+
+def test_inflection_and_compound_rules_rebuild_lexicon_words(capsys):
+    """Each accented lexicon word that the inflection or compound rules can build from the *other*
+    lexicon words (bilen = bil + en, fotboll = fot + boll) is built and compared with its hand-made
+    entry: a check of those rules on real, hand-checked data."""
+    import lexicon
+    from synth import frontend
+
+    lex = dict(lexicon.project_lexicon())
+    agree, misses = 0, []
+    for word, entry in sorted(lex.items()):
+        if entry.accent is None:
+            continue
+        others = {w: e for w, e in lex.items() if w != word}
+        built = frontend._inflected(word, others) or frontend._compound(word, others)
+        if built is None:
+            continue
+        got, expected = format_word(*built), format_word(entry.fresh_syllables(), entry.accent)
+        if got == expected:
+            agree += 1
+        else:
+            misses.append(f"{word}: lexicon {expected}, rules {got}")
+    total = agree + len(misses)
+    with capsys.disabled():
+        print(f"\nlexicon words rebuilt by the inflection/compound rules: {agree} of {total} agree; misses:")
+        for m in misses:
+            print("  " + m)
+    assert total >= 60
+    assert agree / total >= 0.9
