@@ -244,7 +244,7 @@ class AccentRule:
 @lru_cache(maxsize=1)
 def accent_rules() -> tuple[AccentRule, ...]:
     """The rules of ``rules/accent.txt`` in order."""
-    known = {"unstressed", "syllables", "primary", "compound", "ending", "prefix"}
+    known = {"unstressed", "syllables", "primary", "compound", "ending", "prefix", "quantity"}
     rules = []
     path = rule_file("accent.txt")
     for number, line in _rule_lines("accent.txt"):
@@ -340,7 +340,8 @@ def choose_accent(spelling: str, syllables: list[Syllable]) -> int | None:
     stresses = [s.stress for s in syllables]
     primary = stresses.index(1) if 1 in stresses else None
     for rule in accent_rules():
-        if all(_condition_holds(key, value, spelling, stresses, primary) for key, value in rule.conditions):
+        if all(_condition_holds(key, value, spelling, stresses, primary, syllables)
+               for key, value in rule.conditions):
             accent = rule.accent
             if accent == 2 and (primary is None or primary == len(syllables) - 1):
                 accent = 1 if primary is not None else None
@@ -350,7 +351,7 @@ def choose_accent(spelling: str, syllables: list[Syllable]) -> int | None:
     return 1 if primary is not None else None
 
 
-def _condition_holds(key, value, spelling, stresses, primary) -> bool:
+def _condition_holds(key, value, spelling, stresses, primary, syllables) -> bool:
     if key == "unstressed":
         return primary is None
     if primary is None:
@@ -366,6 +367,10 @@ def _condition_holds(key, value, spelling, stresses, primary) -> bool:
         return spelling.endswith(tuple(value.split(",")))
     if key == "prefix":
         return spelling.startswith(tuple(value.split(",")))
+    if key == "quantity":
+        stressed = syllables[primary]
+        long_vowel = is_long(stressed.phones[vowel_index(stressed)])
+        return (value == "vowel") == long_vowel
     return False
 
 
@@ -441,6 +446,106 @@ def _lower_before_r(phones: list[str]) -> None:
             new = rules.get((phones[i],))
             if new:
                 phones[i] = new[0]
+
+
+def _long_vowel_before_single_consonant(syllable: Syllable) -> None:
+    """A stressed final vowel spelt with a single consonant after it is long (soldat: espeak-ng
+    writes a short a): ``[lengthen]``, and a long consonant after it is shortened."""
+    v = vowel_index(syllable)
+    longer = repair_rules()["lengthen"].get((syllable.phones[v],))
+    if longer:
+        syllable.phones[v] = longer[0]
+        for k in range(v + 1, len(syllable.phones)):
+            syllable.phones[k] = phoneset.shorten(syllable.phones[k]) if is_long(syllable.phones[k]) else syllable.phones[k]
+
+
+_SINGLE_FINAL = set("bdfgklprstv")
+"""Consonant letters after which a stressed word-final vowel letter is long (vas, hat, tak); m and n
+are left out (dum, hem are short), and so are j and x."""
+_SINGLE_MEDIAL = _SINGLE_FINAL | set("mn")
+_LONG_BY_LETTER = {("e", "ɛ"): "eː"}
+
+
+def _long_before_single_consonant(word: str, phones: list[str], stresses: list[int]) -> None:
+    """Spelling quantity for the primary-stressed vowel, where espeak-ng writes it short: a vowel letter
+    followed by one consonant letter and then a vowel letter (kaka, gata) or the end of the word
+    (vas, hat) is long, by ``[lengthen]`` (short e -> eː). The o is left alone (its long vowel is
+    uː or oː), and so is a vowel before r (lowered qualities). Spelling and phones are aligned by vowels."""
+    letters = [i for i, c in enumerate(word) if c in _VOWEL_LETTERS]
+    vowels = [i for i, p in enumerate(phones) if is_vowel(p)]
+    if len(letters) != len(vowels) or 1 not in stresses:
+        return
+    k = vowels.index(stresses.index(1))
+    pos, v = letters[k], vowels[k]
+    letter = word[pos]
+    if letter == "o" or is_long(phones[v]) or pos + 1 >= len(word):
+        return
+    after = word[pos + 1:]
+    if len(after) == 1:
+        ok = after in _SINGLE_FINAL
+    else:
+        ok = after[0] in _SINGLE_MEDIAL and after[1] in _VOWEL_LETTERS
+    if not ok or after[0] == "r":
+        return
+    longer = _LONG_BY_LETTER.get((letter, phones[v])) or repair_rules()["lengthen"].get((phones[v],), (None,))[0]
+    if longer is None:
+        return
+    phones[v] = longer
+    if v + 1 < len(phones) and not is_vowel(phones[v + 1]) and is_long(phones[v + 1]):
+        phones[v + 1] = phoneset.shorten(phones[v + 1])
+
+
+def _spelling_final(word: str, phones: list[str], stresses: list[int]) -> None:
+    """``[spelling-final]``: where the spelling ends in the given letters and espeak-ng's last phones
+    are the given ones (length ignored), they are replaced (religion: ɡ ɪ uː n -> j uː n). The stress
+    espeak-ng put on any of the old vowels goes to the new vowel."""
+    for (letters, *old), new in repair_rules()["spelling-final"].items():
+        if not word.endswith(letters) or len(phones) < len(old):
+            continue
+        tail = phones[len(phones) - len(old):]
+        if [p.replace(phoneset.LENGTH_MARK, "") for p in tail] != [p.replace(phoneset.LENGTH_MARK, "") for p in old]:
+            continue
+        stress = max(stresses[len(phones) - len(old):])
+        del phones[len(phones) - len(old):], stresses[len(stresses) - len(old):]
+        phones.extend(new)
+        stresses.extend(stress if is_vowel(p) else 0 for p in new)
+        return
+
+
+def _short_before_j(phones: list[str], stresses: list[int]) -> None:
+    """``[before-j]``: a stressed vowel right before j in the same word is short (tröja, höja:
+    espeak-ng writes øː); quantity then makes the j long (²ˈtrœjː.a)."""
+    rules = repair_rules()["before-j"]
+    for i in range(len(phones) - 1):
+        if stresses[i] and phones[i + 1] == "j" and (phones[i],) in rules:
+            phones[i] = rules[(phones[i],)][0]
+
+
+def _lower_before_retroflex(phones: list[str]) -> None:
+    """The ``[before-r]`` lowering before a retroflex espeak-ng wrote without its r (värst, person:
+    ɛ -> æ): a retroflex is always an r + dental, so the vowel before it stands before r."""
+    rules = repair_rules()["before-r"]
+    retroflexes = {v[0] for v in repair_rules()["retroflex"].values()}
+    for i in range(len(phones) - 1):
+        if phoneset.base_symbol(phones[i + 1]) in retroflexes:
+            new = rules.get((phones[i],))
+            if new:
+                phones[i] = new[0]
+
+
+_PLURAL_OR = {"or": 1, "ors": 1, "orna": 2, "ornas": 2}
+
+
+def _plural_or(word: str, syllables: list[Syllable]) -> None:
+    """``[plural-or]``: the o of an unstressed plural ending -or, -orna (flickor, skjortor,
+    stjärnorna) is ʊ; espeak-ng writes ɔ."""
+    rule = repair_rules()["plural-or"]
+    for ending, back in _PLURAL_OR.items():
+        if word.endswith(ending) and len(syllables) > back:
+            syllable = syllables[-back]
+            v = vowel_index(syllable)
+            if not syllable.stress and (syllable.phones[v],) in rule:
+                syllable.phones[v] = rule[(syllable.phones[v],)][0]
 
 
 def _restore_rt(word: str, phones: list[str], stresses: list[int]) -> None:
@@ -549,11 +654,17 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
         return [], None, switched
     rules = repair_rules()
     for (letters, phone), replacement in rules["spelling-initial"].items():
-        if word.startswith(letters) and phones[0] == phone:
-            phones[0] = replacement[0]
+        if word.startswith(letters) and phones[0] == phone and len(phones) > 1:
+            if replacement:
+                phones[0] = replacement[0]
+            else:
+                del phones[0], stresses[0]
+    _spelling_final(word, phones, stresses)
     _restore_rt(word, phones, stresses)
     _lower_before_r(phones)
+    _short_before_j(phones, stresses)
     fused = retroflex_fusion(phones, stresses)
+    _lower_before_retroflex(phones)
     long_before = rules["long-before-retroflex"]
     for i in fused:
         v = i - 1
@@ -577,11 +688,23 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
     if not seen:
         stresses[next(i for i, s in enumerate(stresses) if s)] = 1
     vowels = [i for i, p in enumerate(phones) if is_vowel(p)]
-    if len(vowels) >= 2 and word.endswith(final_stress_endings()) and stresses[vowels[-1]] != 1:
+    final_stress = len(vowels) >= 2 and word.endswith(final_stress_endings())
+    if final_stress and stresses[vowels[-1]] != 1:
         for i in vowels:
             stresses[i] = 0
         stresses[vowels[-1]] = 1
+    ending = max((e for e in stress_endings()["ending-stress"] if word.endswith(e)), key=len, default="")
+    back = sum(c in _VOWEL_LETTERS for c in ending)
+    if ending and len(vowels) > back:
+        for i in vowels:
+            stresses[i] = 0
+        stresses[vowels[-back]] = 1
+    primary = stresses.index(1)
+    for i in vowels:
+        if i < primary and stresses[i] == 2:
+            stresses[i] = 0  # espeak-ng's secondary stress before the primary (ˌsituaˈtion): Swedish has none
     _pretonic_o(word, phones, stresses)
+    _long_before_single_consonant(word, phones, stresses)
     primary = stresses.index(1)
     schwa = rules["pretonic-schwa"]
     for i in vowels:
@@ -596,18 +719,88 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
         if v == len(last.phones) - 1:
             last.stress = 0  # espeak-ng's rhythmic secondary stress on an open last syllable (människa)
     short_suffix = _ends_in_short_suffix(word)
-    for syllable in syllables:
+    if short_suffix and last.stress == 2 and len(syllables) > 1:
+        last.stress = 0  # an unstressed suffix (bollarnas: -nas) has no secondary stress
+    first_stressed = next(k for k, syl in enumerate(syllables) if syl.stress)
+    for position, syllable in enumerate(syllables):
         v = vowel_index(syllable)
         if syllable.stress and (syllable.phones[v],) in schwa:
             syllable.phones[v] = schwa[(syllable.phones[v],)][0]
         elif not syllable.stress and is_long(syllable.phones[v]):
             coda = syllable.phones[v + 1:]
-            if coda and coda != ["r"] and not (short_suffix and syllable is last):
+            if coda and coda != ["r"] and not (short_suffix and syllable is last) and position > first_stressed:
                 syllable.stress = 2  # a closed long syllable keeps its length: a compound part (-het, -lek)
             else:
                 syllable.phones[v] = shorten[(syllable.phones[v],)][0]
     _reduce_final(syllables)
+    _plural_or(word, syllables)
+    if final_stress and syllables[-1].stress == 1 and word[-1] in _CONSONANT_LETTERS and word[-2] in _VOWEL_LETTERS:
+        _long_vowel_before_single_consonant(syllables[-1])
     enforce_quantity(syllables)
     accent = choose_accent(word, syllables)
     return syllables, accent, switched
 
+
+
+# --------------------------------------------------------------------------------------------------
+# Inflection and compounding of known words
+
+
+@dataclass(frozen=True)
+class Inflection:
+    ending: str
+    after: str  # C after a consonant letter, V after a vowel letter (unstressed last syllable),
+    # S after the stem of a lexicon word in -a (the -a taken off), T the same with the stressed vowel
+    # shortened, E after a lexicon word in -er or -el
+    accent: int | None  # None = keep the base word's accent
+    phones: tuple[str, ...]
+
+
+@lru_cache(maxsize=1)
+def inflection_rules() -> tuple[Inflection, ...]:
+    """The endings of ``rules/inflection.txt``, longest first."""
+    path = rule_file("inflection.txt")
+    rules = []
+    for number, line in _rule_lines("inflection.txt"):
+        parts = line.split()
+        if len(parts) < 4 or parts[1] not in ("C", "V", "S", "T", "E") or parts[2] not in ("1", "2", "keep"):
+            raise IntraoralError(f"{path}:{number}:1: expected 'ending C|V|S|T|E 1|2|keep phones...'")
+        for p in parts[3:]:
+            if not phoneset.is_phone(p):
+                raise IntraoralError(f"{path}:{number}:1: {p!r} is not a phone of the set")
+        rules.append(Inflection(parts[0], parts[1], None if parts[2] == "keep" else int(parts[2]),
+                                tuple(parts[3:])))
+    return tuple(sorted(rules, key=lambda r: len(r.ending), reverse=True))
+
+
+def flatten(syllables: list[Syllable]) -> tuple[list[str], list[int]]:
+    """Phones of the syllables in order, with each vowel's syllable stress (0 on consonants)."""
+    phones: list[str] = []
+    stresses: list[int] = []
+    for s in syllables:
+        for p in s.phones:
+            phones.append(p)
+            stresses.append(s.stress if is_vowel(p) else 0)
+    return phones, stresses
+
+
+def destress(syllables: list[Syllable]) -> None:
+    """Make stressed syllables unstressed, in place: long vowels and long consonants become short
+    (the first part of a compound that is itself a compound loses its secondary stress)."""
+    shorten = repair_rules()["shorten"]
+    for s in syllables:
+        if s.stress:
+            s.stress = 0
+            s.phones = [shorten.get((p,), (phoneset.shorten(p) if not is_vowel(p) and is_long(p) else p,))[0]
+                        for p in s.phones]
+
+
+def without_final_a(syllables: list[Syllable]) -> list[Syllable] | None:
+    """The syllables of a word ending in an unstressed -a or -e (ə) with that vowel taken off and its
+    consonants moved into the previous syllable's coda (skola -> skuːl, flicka -> flɪkː, pojke ->
+    pɔjːk); ``None`` otherwise."""
+    if len(syllables) < 2 or syllables[-1].stress or syllables[-1].phones[-1] not in ("a", "ə"):
+        return None
+    head = [Syllable(phones=list(s.phones), stress=s.stress) for s in syllables[:-1]]
+    head[-1].phones.extend(syllables[-1].phones[:-1])
+    return head

@@ -150,9 +150,9 @@ def test_connected_speech_retroflexion_across_words():
 
 def test_espeak_words_get_repaired_rt_and_sx():
     # words not in the lexicon: espeak-ng gives 'k ˈɔ t' style output and sx
-    for word in ("morfar", "kortare", "sjukdom", "skjortor"):
+    for word in ("morfar", "kortaste", "sjukdom", "skjortor"):
         assert word not in lexicon.project_lexicon()
-    u = analyse("kortare skjortor sjukdom")
+    u = analyse("kortaste skjortor sjukdom")
     assert u.words[0].phones[:3] == ["k", "ɔ", "ʈː"]
     assert u.words[1].phones[0] == "ɧ"
     assert u.words[2].phones[0] == "ɧ"
@@ -266,7 +266,7 @@ def test_unknown_compounds_of_lexicon_words():
         assert word not in lexicon.project_lexicon()
     u = analyse("dagbok framtid hemland bilden")
     assert format_utterance(u) == "²ˈdɑːɡ.ˌbuːk ²ˈframː.ˌtiːd ²ˈhɛmː.ˌlanːd ˈbɪlː.dən\n"
-    assert [w.source for w in u.words] == ["compound", "compound", "compound", "espeak"]  # bil+den: den is unaccented
+    assert [w.source for w in u.words] == ["compound", "compound", "compound", "inflected"]  # bild+en, not bil+den
 
 
 def test_random_latin_letter_words_all_get_valid_pronunciations():
@@ -291,11 +291,11 @@ def test_random_latin_letter_words_all_get_valid_pronunciations():
 
 @pytest.mark.parametrize("word, expected", [
     ("natur", "na.ˈtʉːr"),            # [final-stress] of rules/stress.txt: espeak-ng stresses na-
-    ("skrivit", "²ˈskriː.vɪt"),       # [short-suffixes]: espeak-ng's long iː in -it is shortened
+    ("sprungit", "²ˈsprɵŋː.ɪt"),      # [short-suffixes]: espeak-ng's long iː in -it is shortened
     ("hörn", "ˈhœːɳ"),                # long vowel before a fused ɳ keeps the lowered quality
     ("skjuta", "²ˈɧʉː.ta"),           # [spelling-initial] skj: espeak-ng says ɕ
-    ("kortare", "²ˈkɔʈː.a.rə"),       # r restored before t from the spelling, then fused
-    ("polisen", "pʊ.ˈliː.sən"),       # [pretonic-o]
+    ("kortaste", "²ˈkɔʈː.a.stə"),     # r restored before t from the spelling, then fused
+    ("projekt", "prʊ.ˈɧɛkːt"),        # [pretonic-o]
 ], ids=lambda v: v if v.isalpha() else "")
 def test_repair_rules_on_words_outside_the_lexicon(word, expected):
     assert word not in lexicon.project_lexicon()
@@ -311,3 +311,24 @@ def test_later_user_lexicon_wins(tmp_path):
     assert format_utterance(analyse("flicka", user_lexicons=[first, second])) == "²ˈfliː.ka\n"
     assert format_utterance(analyse("flicka", user_lexicons=[second, first])) == "ˈflɪkː.a\n"
     assert format_utterance(analyse("flicka")) == "²ˈflɪkː.a\n"
+
+
+def test_inflected_forms_of_lexicon_words():
+    """rules/inflection.txt: lexicon word + ending, syllabified again, with the ending's accent."""
+    for word in ("borden", "gatorna", "hundens", "kortare"):
+        assert word not in lexicon.project_lexicon()
+    u = analyse("borden gatorna hundens kortare")
+    assert format_utterance(u) == "ˈbuː.ɖən ²ˈɡɑː.tʊ.ɳa ˈhɵnː.dəns ²ˈkɔʈː.a.rə\n"
+    assert {w.source for w in u.words} == {"inflected"}
+
+
+def test_compounds_with_one_part_from_espeak():
+    """A known first part (skol- from skola) + a part only espeak-ng knows is still a compound;
+    suffixes and impossible initial clusters do not make a split (sju+kdom, barn+slig)."""
+    for word in ("skolväska", "bokhandel", "sjukdom", "barnslig"):
+        assert word not in lexicon.project_lexicon()
+    u = analyse("skolväska bokhandel sjukdom barnslig")
+    texts = format_utterance(u).split()
+    assert texts[:2] == ["²ˈskuːl.ˌvɛsː.ka", "²ˈbuːk.ˌhanː.dəl"]
+    assert [w.source for w in u.words] == ["compound", "compound", "espeak", "espeak"]
+    assert u.words[2].phones[:3] == ["ɧ", "ʉː", "k"]

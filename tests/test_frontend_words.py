@@ -82,7 +82,7 @@ def test_held_out_words_not_in_the_lexicon(capsys):
     import lexicon
 
     known = lexicon.project_lexicon()
-    assert len(HELD_OUT_CASES) >= 80
+    assert len(HELD_OUT_CASES) >= 200
     assert not [w for w, _ in HELD_OUT_CASES if w in known], "held-out words must stay out of the lexicon"
     assert not set(w for w, _ in HELD_OUT_CASES) & set(w for w, _ in CASES)
     for _, expected in HELD_OUT_CASES:
@@ -96,4 +96,34 @@ def test_held_out_words_not_in_the_lexicon(capsys):
         print(f"\nheld-out words (not in the lexicon): {accuracy:.1%} of {len(HELD_OUT_CASES)} right; misses:")
         for m in misses:
             print("  " + m)
-    assert accuracy >= 0.60
+    assert accuracy >= 0.91  # measured 93.1% (351 of 377); a small margin so regressions show
+
+
+def test_inflection_and_compound_rules_rebuild_lexicon_words(capsys):
+    """Each accented lexicon word that the inflection or compound rules can build from the *other*
+    lexicon words (bilen = bil + en, fotboll = fot + boll) is built and compared with its hand-made
+    entry: a check of those rules on real, hand-checked data."""
+    import lexicon
+    from synth import frontend
+
+    lex = dict(lexicon.project_lexicon())
+    agree, misses = 0, []
+    for word, entry in sorted(lex.items()):
+        if entry.accent is None:
+            continue
+        others = {w: e for w, e in lex.items() if w != word}
+        built = frontend._inflected(word, others) or frontend._compound(word, others)
+        if built is None:
+            continue
+        got, expected = format_word(*built), format_word(entry.fresh_syllables(), entry.accent)
+        if got == expected:
+            agree += 1
+        else:
+            misses.append(f"{word}: lexicon {expected}, rules {got}")
+    total = agree + len(misses)
+    with capsys.disabled():
+        print(f"\nlexicon words rebuilt by the inflection/compound rules: {agree} of {total} agree; misses:")
+        for m in misses:
+            print("  " + m)
+    assert total >= 60
+    assert agree / total >= 0.9
