@@ -39,7 +39,7 @@ def _upper_surface(model) -> np.ndarray:
     return np.nonzero(~np.asarray(model.underside, bool))[0]
 
 
-def electrode_candidates(model) -> np.ndarray:
+def electrode_candidates(model, samples: int | None = None) -> np.ndarray:
     """Candidate vertex indices [shape=(62, K)] per electrode (stored in the model file, else
     computed once and cached on the model).
 
@@ -61,7 +61,10 @@ def electrode_candidates(model) -> np.ndarray:
     upper = _upper_surface(model)
     rng = np.random.default_rng(20030101)
     lo, hi = model.parameter_ranges[:, 0], model.parameter_ranges[:, 1]
-    acts = rng.uniform(lo, hi, size=(CANDIDATE_SAMPLES, 6))
+    # The builder stores lists from CANDIDATE_SAMPLES shapes; a model file without them gets
+    # quicker lists from a third as many, computed once per process.
+    count = samples if samples is not None else CANDIDATE_SAMPLES // 3
+    acts = rng.uniform(lo, hi, size=(count, 6))
     corners = np.array(np.meshgrid(*[[a, 0.0, b] for a, b in zip(lo, hi)], indexing="ij")).reshape(6, -1).T
     acts = np.vstack([np.zeros((1, 6)), corners, acts])
     electrodes = np.asarray(model.electrodes, float)
@@ -149,16 +152,21 @@ def virtual_epg(model, shapes: Shapes, *, tolerance_mm: float | None = None,
     touching = (above >= -tol) & (rows != lookup.outside) & (q[..., 2] != 0)  # off the grid: no contact
     # Squared distance of each (electrode, candidate) pair; per electrode the nearest touching and
     # the nearest non-touching candidate decide (the nearest vertex touches when the first is nearer).
-    local = pairs["local"]
-    el = pairs["electrode_xyz"]
-    d2 = np.square(pts[:, local, 0] - el[:, 0])
-    d2 += np.square(pts[:, local, 1] - el[:, 1])
-    d2 += np.square(pts[:, local, 2] - el[:, 2])
-    touch_pair = touching[:, local]
-    inf = np.float32(np.inf)
-    near_touch = np.minimum.reduceat(np.where(touch_pair, d2, inf), pairs["starts"], axis=1)
-    near_other = np.minimum.reduceat(np.where(touch_pair, inf, d2), pairs["starts"], axis=1)
-    contacts = (near_touch <= near_other) & (near_touch <= np.float32(REACH_MM ** 2))
+    # Frames where no candidate touches have no contact at all and are skipped.
+    contacts = np.zeros((n, N_ELECTRODES), bool)
+    busy = np.nonzero(touching.any(axis=1))[0]
+    if busy.size:
+        local = pairs["local"]
+        el = pairs["electrode_xyz"]
+        sub = pts[busy]
+        d2 = np.square(sub[:, local, 0] - el[:, 0])
+        d2 += np.square(sub[:, local, 1] - el[:, 1])
+        d2 += np.square(sub[:, local, 2] - el[:, 2])
+        touch_pair = touching[busy][:, local]
+        inf = np.float32(np.inf)
+        near_touch = np.minimum.reduceat(np.where(touch_pair, d2, inf), pairs["starts"], axis=1)
+        near_other = np.minimum.reduceat(np.where(touch_pair, inf, d2), pairs["starts"], axis=1)
+        contacts[busy] = (near_touch <= near_other) & (near_touch <= np.float32(REACH_MM ** 2))
     cog, lat = contact_indices(model, contacts)
     times = np.asarray(shapes.times_s, float) if shapes.times_s is not None else np.arange(n) / 100.0
     return EpgFrames(times_s=times, contacts=contacts, cog=cog, lat=lat)

@@ -164,3 +164,27 @@ def test_cli_epg_bad_input_one_line_exit_2(case, tmp_path, tip_csv):
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     assert not out.exists()
+
+
+def test_lab_model_without_candidate_lists_gets_its_own(tmp_path, model):
+    with np.load(DEFAULT_MODEL_PATH) as z:
+        arrays = {k: z[k] for k in z.files if k not in ("electrode_candidates", "palate_teeth", "jaw_teeth")}
+    path = tmp_path / "lab.npz"
+    np.savez(path, **arrays)
+    lab = load_model(path)
+    assert lab.electrode_candidates is None
+    shapes = resolve_collisions(lab, deform(lab, np.random.default_rng(4).uniform(-1, 1, (300, 6))))
+    own, shipped = virtual_epg(lab, shapes), virtual_epg(model, shapes)
+    assert shipped.contacts.sum() > 300
+    assert (own.contacts != shipped.contacts).mean() < 0.01
+
+
+def test_cli_epg_exact_collisions_agree_with_the_grid(tip_csv, tmp_path):
+    grid, exact = tmp_path / "grid.json", tmp_path / "exact.json"
+    assert run_cli("epg", "--trajectories", str(tip_csv), "-o", str(grid)).returncode == 0
+    r = run_cli("epg", "--trajectories", str(tip_csv), "-o", str(exact), "--collisions", "exact")
+    assert r.returncode == 0, r.stderr
+    a = [f["pattern"] for f in json.loads(grid.read_text())["frames"]]
+    b = [f["pattern"] for f in json.loads(exact.read_text())["frames"]]
+    differing = sum(x != y for fa, fb in zip(a, b) for x, y in zip("".join(fa), "".join(fb)))
+    assert any("1" in "".join(f) for f in b) and differing <= 0.05 * 62 * len(a)
