@@ -23,6 +23,7 @@ import contextlib
 import gc
 import os
 import unicodedata
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
@@ -31,7 +32,9 @@ from synth import phoneset
 from synth.errors import IntraoralError
 from synth.espeak_phonemes import phonemize_words
 from synth.normalise import normalise
-from synth.syllabify import enforce_quantity, format_word, from_espeak, repair_rules
+from synth.syllabify import (destress, enforce_quantity, final_stress_endings, flatten, format_word, from_espeak, inflection_rules,
+                              repair_rules, retroflex_fusion, stresses_primary, syllabify,
+                              without_final_a)
 from synth.types import Syllable, Utterance, Word
 
 _espeak_analyses: dict[str, tuple[tuple[tuple[tuple[str, ...], int], ...], int | None, str]] = {}
@@ -55,13 +58,30 @@ def _espeak_analysis(words: set[str]) -> None:
     lex = lexicon_package.project_lexicon()
     compounds = {}
     for word in missing:
-        found = _compound(word, lex)
+        found = _inflected(word, lex)
+        source = "inflected"
+        if found is None:
+            found = _compound(word, lex)
+            source = "compound"
         if found is not None:
             compounds[word] = found
-            _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in found[0]), found[1], "compound")
+            _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in found[0]), found[1], source)
     missing = [w for w in missing if w not in compounds]
-    tokens = phonemize_words(missing) if missing else {}
+    splits = {}
     for word in missing:
+        split = _half_known_split(word, lex)
+        if split is not None:
+            splits[word] = split
+    parts = {split.unknown for split in splits.values()}
+    tokens = phonemize_words(list(dict.fromkeys(missing + sorted(parts)))) if missing else {}
+    for word in missing:
+        split = splits.get(word)
+        if split is not None:
+            found = _join_half_known(split, tokens[split.unknown])
+            if found is not None:
+                _espeak_analyses[word] = (tuple((tuple(s.phones), s.stress) for s in found[0]), found[1],
+                                          "compound")
+                continue
         syllables, accent, switched = from_espeak(word, tokens[word])
         if not syllables:
             syllables, accent = _spelt(word)
@@ -72,19 +92,91 @@ def _espeak_analysis(words: set[str]) -> None:
 
 
 MIN_COMPOUND_PART = 3
-"""Fewest letters of each part when an unknown word is split into two lexicon words."""
+"""Fewest letters of each part when an unknown word is split into two known words."""
+
+_VOWEL_LETTERS = frozenset("aeiouyåäöéü")
+
+
+def _known(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
+    """Fresh syllables and accent of an accented project-lexicon word or of one inflected by
+    ``rules/inflection.txt`` (borden = bord + en); ``None`` when neither."""
+    entry = lex.get(word)
+    if entry is not None:
+        return (entry.fresh_syllables(), entry.accent) if entry.accent is not None else None
+    return _inflected(word, lex)
+
+
+def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
+    """An unknown word made of an accented lexicon word (3+ letters) and an ending of
+    ``rules/inflection.txt``: the base's phones + the ending's, syllabified again by maximal onset,
+    with quantity enforced and the ending's accent (``keep``: the base's; 1 for a monosyllable).
+    A base in unstressed -a drops it before an ending that begins with a vowel (gata -> gat+or)."""
+    for rule in inflection_rules():
+        if not word.endswith(rule.ending):
+            continue
+        stem = word[:-len(rule.ending)]
+        if not stem:
+            continue
+        if rule.after in ("S", "T"):
+            candidates = [stem + "a"]
+        elif rule.ending[0] in _VOWEL_LETTERS:
+            # a definite ending (accent kept) follows a dropped -e (pojk-en) but never a dropped -a:
+            # slut-et is the noun slut, not the verb sluta
+            candidates = [stem, stem + "e"] if rule.accent is None else [stem, stem + "a", stem + "e"]
+        else:
+            candidates = [stem]
+        for base in candidates:
+            entry = lex.get(base)
+            if entry is None or entry.accent is None or len(base) < MIN_COMPOUND_PART:
+                continue
+            syllables = entry.fresh_syllables()
+            if base != stem:
+                syllables = without_final_a(syllables)
+                if syllables is None:
+                    continue
+            last_letter_vowel = stem[-1] in _VOWEL_LETTERS
+            if rule.after in ("C", "S", "T") and last_letter_vowel:
+                continue
+            if rule.after == "V" and (not last_letter_vowel or syllables[-1].stress):
+                continue
+            if rule.after == "E" and not base.endswith(("er", "el")):
+                continue
+            phones, stresses = flatten(syllables)
+            if rule.after == "T":
+                shorten = repair_rules()["shorten"]
+                phones = [shorten.get((p,), (p,))[0] if st else p for p, st in zip(phones, stresses)]
+            phones += list(rule.phones)
+            stresses += [0] * len(rule.phones)
+            retroflex_fusion(phones, stresses)
+            result = syllabify(phones, stresses)
+            enforce_quantity(result)
+            accent = rule.accent if rule.accent is not None else entry.accent
+            if len(syllables) == 1 and rule.accent is None and base == stem:
+                accent = 1  # a monosyllable's definite form keeps accent 1 (handen); pojk(e)+en keeps 2
+            primary = stresses_primary(result)
+            if accent == 2 and primary == len(result) - 1:
+                accent = 1
+            return result, accent
+    return None
 
 
 def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
-    """An unknown word made of two accented project-lexicon words, ``first + second`` or
-    ``first + s + second`` (linking s: tidningsbud), spoken as a Swedish compound: the first part keeps
-    its primary stress, the second part's primary becomes secondary, accent 2, and r + dental fuse at
-    the joint (sommar + lov -> ...ˌɭoːv). The longest first part wins. ``None`` when there is no split.
+    """An unknown word made of two known parts, ``first + second`` or ``first + s + second``
+    (linking s: tidningsbud), spoken as a Swedish compound: the first part keeps its primary stress
+    and loses any secondary one, the second part's primary becomes secondary, accent 2, and r +
+    dental fuse at the joint (sommar + lov -> ...ˌɭoːv).
+
+    The first part is an accented lexicon word, or one in unstressed -a without its -a (skol-väska);
+    the second part is a lexicon word or an inflected one (:func:`_known`: hus-vagnen). Parts have
+    3 letters or more, and a second part of 3 letters must not have e as its vowel (fin+ger is
+    finger, not a compound). The longest first part wins. ``None`` when there is no split.
     """
+    if word.endswith(final_stress_endings()):
+        return None  # a loanword ending (lek+tio+n is lektion, not a compound)
     n = len(word)
     for cut in range(n - MIN_COMPOUND_PART, MIN_COMPOUND_PART - 1, -1):
-        first = lex.get(word[:cut])
-        if first is None or first.accent is None:
+        head_syllables = _head_part(word[:cut], lex)
+        if head_syllables is None:
             continue
         for link in ("", "s"):
             rest = word[cut:]
@@ -92,31 +184,166 @@ def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 if not rest.startswith(link):
                     continue
                 rest = rest[len(link):]
-            second = lex.get(rest)
-            if second is None or second.accent is None or len(rest) < MIN_COMPOUND_PART:
+            if len(rest) < MIN_COMPOUND_PART or not _plausible_joint(word[:cut] + link, rest):
                 continue
-            head = first.fresh_syllables()
-            tail = second.fresh_syllables()
-            for syllable in tail:
-                if syllable.stress == 1:
-                    syllable.stress = 2
-            if link:
-                head[-1].phones.append(link)
-            _fuse_joint(head, tail)
-            syllables = head + tail
-            enforce_quantity(syllables)
-            return syllables, 2
+            second = _known(rest, lex)
+            if second is None or (rest not in lex and rest[0] in _VOWEL_LETTERS):
+                continue
+            return _join_compound(head_syllables, link, second[0])
     return None
 
 
-def _fuse_joint(left: list[Syllable], right: list[Syllable]) -> None:
+NOT_A_LAST_PART = ("tio",)
+"""Lexicon words that end numbers and other words without being compound parts (fem+tio)."""
+
+UNSTRESSED_PREFIXES = ("för",)
+"""Prefixes that look like a first part but are unstressed (för+står is förstår, not a compound)."""
+
+
+def _plausible_joint(first: str, rest: str) -> bool:
+    """False for splits that are not compounds: a second part in :data:`NOT_A_LAST_PART`; a 3-letter
+    second part with e as its vowel (fin+ger) or made of a consonant + a supine or definite ending
+    (bli+vit, -en, -et); the same consonant letter on both sides of the joint after a single one
+    (kom+mun is kommun)."""
+    if rest in NOT_A_LAST_PART:
+        return False
+    if len(rest) == 3 and (rest[1] == "e" or rest[1:] in ("it", "et", "en", "ig")):
+        return False
+    if (len(first) >= 2 and first[-1] == rest[0] and first[-1] not in _VOWEL_LETTERS
+            and first[-2] in _VOWEL_LETTERS):
+        return False
+    return True
+
+
+def _head_part(spelling: str, lex: dict) -> list[Syllable] | None:
+    """The syllables of a known first compound part: an accented lexicon word, or a lexicon word in
+    unstressed -a (accent 2) without its -a (skola -> skol-)."""
+    if spelling in UNSTRESSED_PREFIXES:
+        return None
+    entry = lex.get(spelling)
+    if entry is not None and entry.accent is not None:
+        return entry.fresh_syllables()
+    for vowel in ("a", "e"):
+        entry = lex.get(spelling + vowel)
+        if entry is not None and entry.accent == 2:
+            return without_final_a(entry.fresh_syllables())
+    return None
+
+
+def _join_compound(head_syllables: list[Syllable], link: str, tail: list[Syllable]) -> tuple[list[Syllable], int]:
+    """Two parts joined as a Swedish compound: primary stress on the first part (its secondary ones
+    dropped), the second part's primary made secondary (its secondary ones dropped), the linking
+    phone, r + dental fused at the joint, quantity, accent 2."""
+    head = [Syllable(phones=list(s.phones), stress=s.stress) for s in head_syllables]
+    tail = [Syllable(phones=list(s.phones), stress=s.stress) for s in tail]
+    destress([s for s in head if s.stress == 2])
+    destress([s for s in tail if s.stress == 2])
+    for syllable in tail:
+        if syllable.stress == 1:
+            syllable.stress = 2
+    if link:
+        head[-1].phones.append(link)
+    _fuse_joint(head, tail, spread=True)
+    syllables = head + tail
+    enforce_quantity(syllables)
+    return syllables, 2
+
+
+NOT_A_SECOND_PART = ("lig", "ning", "het", "skap", "sam", "bar", "dom", "nad", "lek", "tion", "sion")
+"""Beginnings of a remainder that make it a suffix rather than a word (barn+s+lig, tid+ning): a
+word is not split before them when its second part has to come from espeak-ng."""
+
+INITIAL_LETTER_PAIRS = frozenset(
+    "bl br dj dr fj fl fr gl gn gr hj hv kl kn kr kv lj mj nj pj pl pr sc sj sk sl sm sn sp st sv "
+    "tj tr tv vr ch th".split())
+"""Two consonant letters a Swedish word may begin with (a part for espeak-ng must begin with a
+vowel after its first letter or with one of these: sju+kdom is not a split)."""
+
+MIN_UNKNOWN_PART = 4
+"""Fewest letters of the part espeak-ng must pronounce when only one part of a compound is known
+(one fewer after a first part of two or more syllables: sommar+lov)."""
+
+
+@dataclass(frozen=True)
+class HalfKnownSplit:
+    """A compound with one known part and one part for espeak-ng (``unknown``)."""
+
+    known: tuple[Syllable, ...]
+    known_first: bool
+    link: str
+    unknown: str
+
+
+def _half_known_split(word: str, lex: dict) -> HalfKnownSplit | None:
+    """A split of an unknown word into a known part (:func:`_head_part` first, or a lexicon or
+    inflected word second) and a part of 4+ letters for espeak-ng: sko(la)+väska, bok+handel,
+    bord+s+lampa; klass+rum. The longest known first part wins; a known second part is tried only
+    when no first part is known. The espeak-ng part must begin (after the first part) with a
+    consonant letter and not with a suffix of :data:`NOT_A_SECOND_PART`; words ending as loanwords
+    (``rules/stress.txt``) are not split."""
+    if word.endswith(final_stress_endings()):
+        return None
+    n = len(word)
+    for cut in range(n - MIN_UNKNOWN_PART + 1, MIN_COMPOUND_PART - 1, -1):
+        head = _head_part(word[:cut], lex)
+        if head is None:
+            continue
+        for link in ("", "s"):
+            rest = word[cut:]
+            if link:
+                if not rest.startswith(link):
+                    continue
+                rest = rest[1:]
+            shortest = MIN_UNKNOWN_PART - 1 if len(head) >= 2 else MIN_UNKNOWN_PART
+            if (len(rest) < shortest or rest[0] in _VOWEL_LETTERS
+                    or (rest[1] not in _VOWEL_LETTERS and rest[:2] not in INITIAL_LETTER_PAIRS)
+                    or rest.startswith(NOT_A_SECOND_PART) or (rest.startswith("s") and rest[1:].startswith(NOT_A_SECOND_PART))):
+                continue
+            return HalfKnownSplit(tuple(head), True, link, rest)
+    for cut in range(MIN_UNKNOWN_PART, n - MIN_COMPOUND_PART + 1):
+        first, rest = word[:cut], word[cut:]
+        if (first[-1] in _VOWEL_LETTERS or rest[0] in _VOWEL_LETTERS
+                or not any(c in _VOWEL_LETTERS for c in first)):
+            continue
+        if len(rest) == 3 and rest[1] == "e":
+            continue
+        tail = _known(rest, lex)
+        if tail is not None:
+            return HalfKnownSplit(tuple(tail[0]), False, "", first)
+    return None
+
+
+def _join_half_known(split: HalfKnownSplit, tokens: tuple[str, ...]) -> tuple[list[Syllable], int] | None:
+    """The compound of a :class:`HalfKnownSplit` once espeak-ng has read its unknown part; ``None``
+    when that part comes out without a stressed syllable."""
+    syllables, _, switched = from_espeak(split.unknown, tokens)
+    if not syllables or switched or not any(s.stress == 1 for s in syllables):
+        return None
+    known = [Syllable(phones=list(s.phones), stress=s.stress) for s in split.known]
+    if split.known_first:
+        return _join_compound(known, split.link, syllables)
+    return _join_compound(syllables, "", known)
+
+
+def _fuse_joint(left: list[Syllable], right: list[Syllable], *, spread: bool = False) -> None:
     """r + t d n s l -> retroflex where two parts or words meet (in place); a long rː is left alone.
 
-    The r is taken up by the retroflex; dentals right after it become retroflex too (för stor)."""
+    The r is taken up by the retroflex; dentals right after it become retroflex too (för stor).
+    With ``spread`` (inside a compound), a retroflex ending the first part also turns the dentals
+    that begin the second part retroflex (barn + säng -> bɑːɳ.ˌʂɛŋː)."""
     rules = repair_rules()
     last = left[-1].phones
     first = right[0].phones
-    if last[-1] != "r" or not first:
+    if not first:
+        return
+    if spread and phoneset.base_symbol(last[-1]) in {v[0] for v in rules["retroflex"].values()}:
+        for k in range(len(first)):
+            new = rules["spread"].get((phoneset.base_symbol(first[k]),))
+            if not new:
+                break
+            first[k] = phoneset.lengthen(new[0]) if phoneset.is_long(first[k]) else new[0]
+        return
+    if last[-1] != "r":
         return
     target = rules["retroflex"].get(("r", phoneset.base_symbol(first[0])))
     if not target:

@@ -87,11 +87,15 @@ def synthesise(text: str, *, user_lexicons: Sequence[str | os.PathLike] = (), ra
         raise IntraoralError(f"unknown voice {voice!r}: expected one of {', '.join(VOICES)}")
     if not rate > 0:
         raise IntraoralError(f"--rate must be a positive number, got {rate}")
+    if voice == "espeak":
+        from synth.espeak_voice import espeak_words_per_minute
+
+        espeak_words_per_minute(rate)  # a rate espeak-ng cannot speak fails before any work
     utterance = analyse(text, user_lexicons=user_lexicons)
     if voice == "espeak":
         from synth.espeak_voice import espeak_voice
 
-        audio, sample_rate, timeline = espeak_voice(text)
+        audio, sample_rate, timeline = espeak_voice(text, rate=rate)
     else:
         from synth.audio import formant_voice
         from synth.timing import build_timeline
@@ -129,6 +133,9 @@ def result_from_trajectories(trajectories: Trajectories, audio: np.ndarray | Non
     from synth.model import deform
 
     model = _load_model(model)
+    from synth.formats import at_frame_rate
+
+    trajectories = at_frame_rate(trajectories)  # frame counts below mean 1/100 s each
     if audio is not None:
         if not sample_rate or sample_rate <= 0:
             raise IntraoralError("audio given without a valid sample rate")
