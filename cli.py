@@ -411,8 +411,6 @@ def run_epg(args) -> int:
         from synth.frontend import analyse
         from synth.timing import build_timeline
 
-        if not text.strip():
-            raise IntraoralError("empty text: nothing to say")
         timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
         result = result_from_timeline(timeline, model=model, collisions=args.collisions)
     epg, timeline = result.epg, result.timeline

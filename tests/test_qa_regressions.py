@@ -326,3 +326,20 @@ def test_rate_and_voice_with_a_timing_file_are_refused(tmp_path, command, extra)
     assert result.returncode == 2
     assert "apply to TEXT" in result.stderr or "applies to TEXT" in result.stderr
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# The same text gives the same message everywhere
+
+
+@pytest.mark.parametrize("command, out", [("phonemes", None), ("timeline", None), ("trajectories", "t.csv"),
+                                          ("audio", "x.wav"), ("epg", "e.json"), ("plot", "p.png"),
+                                          ("synth", "x.mp4")])
+def test_blank_text_gives_the_same_line_from_every_command(tmp_path, command, out):
+    """`intraoral epg "   " -o e.json` said 'empty text: nothing to say', every other command
+    'the text is empty: there are no words to speak'."""
+    args = [command, "   "] + (["-o", str(tmp_path / out)] if out else [])
+    result = run_cli(*args)
+    assert result.returncode == 2
+    assert result.stderr.strip() == "intraoral: error: the text is empty: there are no words to speak"
+    assert list(tmp_path.iterdir()) == []
