@@ -343,3 +343,28 @@ def test_blank_text_gives_the_same_line_from_every_command(tmp_path, command, ou
     assert result.returncode == 2
     assert result.stderr.strip() == "intraoral: error: the text is empty: there are no words to speak"
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------------------------------
+# Packaging
+
+
+def test_every_data_file_the_packages_read_is_in_the_package_data():
+    """pyproject's package-data listed render/shaders/*.glsl, but the shaders are .vert and .frag:
+    a non-editable `pip install .` had no shaders, so no picture could be drawn."""
+    import fnmatch
+    import tomllib
+
+    repo = Path(__file__).resolve().parents[1]
+    config = tomllib.loads((repo / "pyproject.toml").read_text(encoding="utf-8"))
+    package_data = config["tool"]["setuptools"]["package-data"]
+    missing = []
+    for package in ("rules", "lexicon", "render", "synth"):
+        for path in (repo / package).rglob("*"):
+            relative = path.relative_to(repo / package).as_posix()
+            if (not path.is_file() or path.suffix in (".py", ".pyc") or "__pycache__" in relative
+                    or relative.startswith(".")):
+                continue
+            if not any(fnmatch.fnmatch(relative, pattern) for pattern in package_data.get(package, [])):
+                missing.append(f"{package}/{relative}")
+    assert missing == []
