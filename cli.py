@@ -164,17 +164,18 @@ def use_rules_folder(args) -> None:
         if not Path(folder).is_dir():
             raise IntraoralError(f"{folder}: --rules expects a folder of rule files")
         os.environ["INTRAORAL_RULES"] = str(folder)
-        for name in FRONT_END_RULE_FILES:  # a phonetician's edited copy that would silently do nothing
-            if (Path(folder) / name).is_file():
-                info(args, f"intraoral: warning: {Path(folder) / name} is not used: --rules DIR replaces only "
-                           f"{', '.join(RULES_DIR_FILES)}; the front end always reads the shipped rules/{name}")
+        from rules import rule_file
+
+        shipped = rule_file("phones.txt").parent
+        for path in sorted(Path(folder).iterdir()):  # a phonetician's edited copy that would silently do nothing
+            if (path.suffix in (".txt", ".tsv") and path.name not in RULES_DIR_FILES
+                    and (shipped / path.name).is_file()):
+                info(args, f"intraoral: warning: {path} is not used: --rules DIR replaces only "
+                           f"{', '.join(RULES_DIR_FILES)}; the front end always reads the shipped rules/{path.name}")
 
 
 RULES_DIR_FILES = ("durations.rules", "targets.rules", "lags.rules", "formants.rules")
-"""Rule files that ``--rules DIR`` (``INTRAORAL_RULES``) replaces."""
-FRONT_END_RULE_FILES = ("phones.txt", "repair.txt", "onsets.txt", "stress.txt", "accent.txt",
-                        "abbreviations.txt", "symbols.tsv")
-"""Shipped rule files that are always read from the package, whatever ``--rules DIR`` holds."""
+"""Rule files that ``--rules DIR`` (``INTRAORAL_RULES``) replaces; the others are always the shipped ones."""
 
 
 def timeline_from_args(args):
