@@ -730,11 +730,17 @@ def check_video_arguments(args) -> None:
                        frames_dir=args.frames)
 
 
+VIDEO_SUFFIXES = (".mp4", ".m4v")
+
+
 def check_video_output(path, **options) -> None:
-    """Refuse an unwritable ``path``, bad video ``options`` and a missing EGL before any work."""
+    """Refuse an unwritable ``path`` or one not named .mp4, bad video ``options`` and a missing EGL
+    before any work."""
     from render.gl import create_context
     from render.video import check_video_options
 
+    if Path(path).suffix.lower() not in VIDEO_SUFFIXES:  # the file is MP4 whatever its name says
+        raise IntraoralError(f"{path}: the video is written as MP4 (H.264 + AAC): name it .mp4")
     check_video_options(path, **options)
     create_context().release()
 

@@ -368,3 +368,18 @@ def test_every_data_file_the_packages_read_is_in_the_package_data():
             if not any(fnmatch.fnmatch(relative, pattern) for pattern in package_data.get(package, [])):
                 missing.append(f"{package}/{relative}")
     assert missing == []
+
+
+# --------------------------------------------------------------------------------------------------
+# Video file names
+
+
+@pytest.mark.parametrize("command, name", [("synth", "x.avi"), ("demo", "demo"), ("render", "x.mkv")])
+def test_a_video_not_named_mp4_is_refused_before_any_work(tmp_path, command, name):
+    """`intraoral synth hej -o x.avi` wrote an MP4 container under the name x.avi."""
+    out = tmp_path / name
+    args = {"synth": ["synth", "hej"], "demo": ["demo"], "render": ["render", str(tmp_path / "t.csv")]}[command]
+    result = run_cli(*args, "-o", str(out))
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"intraoral: error: {out}: the video is written as MP4 (H.264 + AAC): name it .mp4"
+    assert not out.exists()
