@@ -440,10 +440,37 @@ def _analyse(text: str, user_lexicons) -> Utterance:
                 else:
                     stored, accent, source = _espeak_analyses[spelling]
                     syllables = [Syllable(phones=list(p), stress=s) for p, s in stored]
+            if token.ending:
+                spelling = spelling + token.ending
+                _add_ending(syllables, token.ending)
             words.append(Word(text=spelling, syllables=syllables, accent=accent, source=source, span=span))
         _connected_retroflexion(words[first:])
         ranges.append((first, len(words)))
     return Utterance(text=text, words=words, phrases=ranges)
+
+
+_ENDING_PHONES = {"a": "a", "e": "ə", "i": "ɪ", "o": "ʊ", "u": "ɵ", "y": "ʏ", "å": "ɔ", "ä": "ɛ", "ö": "œ",
+                  "b": "b", "c": "k", "d": "d", "f": "f", "g": "ɡ", "h": "h", "j": "j", "k": "k", "l": "l",
+                  "m": "m", "n": "n", "p": "p", "q": "k", "r": "r", "s": "s", "t": "t", "v": "v", "w": "v",
+                  "x": "ks", "z": "s"}
+"""Sounds of the letters of an inflection written after a colon (``SVT:s``, ``tv:n``, ``EU:ns``)."""
+
+
+def _add_ending(syllables: list[Syllable], ending: str) -> None:
+    """Join a colon ending to the word (in place): consonants before its first vowel close the last
+    syllable (``SVT:s`` -> ...teːs), each vowel starts an unstressed syllable (``tv:en``)."""
+    phones: list[str] = []
+    for letter in ending:
+        sound = _ENDING_PHONES.get(unicodedata.normalize("NFD", letter)[0] if letter not in _ENDING_PHONES else letter)
+        if sound == "ks":
+            phones += ["k", "s"]
+        elif sound is not None:
+            phones.append(sound)
+    for phone in phones:
+        if phoneset.is_vowel(phone):
+            syllables.append(Syllable(phones=[phone], stress=0))
+        else:
+            syllables[-1].phones.append(phone)
 
 
 def _connected_retroflexion(words: list[Word]) -> None:

@@ -38,6 +38,9 @@ class Token(NamedTuple):
     text: str
     span: tuple[int, int]
     letter: bool = False
+    ending: str = ""
+    """An inflection written after a colon (``SVT:s``, ``tv:n``, ``1990:s``), spoken as its letters'
+    sounds joined to the word: ``s``, ``n``, ``ns``, ``en``..."""
 
 
 Phrase = list[Token]
@@ -85,6 +88,7 @@ def _scanner() -> re.Pattern:
         rf"|(?P<ordinal>(?<![0-9])[0-9]{{1,2}}:[ae](?![^\W\d_]))"
         rf"|(?P<minus>(?:(?<=\s)|^)[-−](?=[0-9]))"
         rf"|(?P<number>(?:[0-9]{{1,3}}(?:[ \u00a0][0-9]{{3}}(?![0-9]))+|[0-9]+)(?:[,.][0-9]+)?)"
+        rf"|(?P<ending>(?<=[^\W_]):[^\W\d_]{{1,4}}(?![^\W\d_]))"  # SVT:s, tv:n, 1990:s (not a break)
         rf"|(?P<word>{letter}+)"
         rf"|(?P<hyphen>(?<=[^\W\d_])[-‐](?=[^\W\d_]))"
         rf"|(?P<brk2>[{re.escape(BREAK_CHARS)}]|(?:(?<=\s)|^)-(?=\s|$))"
@@ -232,6 +236,13 @@ def normalise(text: str, *, known: Callable[[str], bool] | None = None) -> list[
             current.extend(Token(w, span) for w in words)
         elif kind == "ordinal":
             current.extend(Token(w, span) for w in ordinal(int(piece.split(":")[0])))
+        elif kind == "ending":
+            for k, ch in enumerate(piece[1:]):
+                if not _is_latin_letter(ch):
+                    raise unreadable(text, pos + 1 + k)
+            if current:
+                last = current[-1]
+                current[-1] = last._replace(span=(last.span[0], span[1]), ending=last.ending + piece[1:].lower())
         elif kind == "minus":
             current.append(Token("minus", span))
         elif kind == "symbol":

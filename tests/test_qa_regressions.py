@@ -383,3 +383,29 @@ def test_a_video_not_named_mp4_is_refused_before_any_work(tmp_path, command, nam
     assert result.returncode == 2
     assert result.stderr.strip() == f"intraoral: error: {out}: the video is written as MP4 (H.264 + AAC): name it .mp4"
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# Front end: inflections after a colon
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("SVT:s nyheter", "ˈɛsː ˈveː ˈteːs ²ˈnyː.hɛ.tər"),
+    ("tv:n", "tɛ.ˈveːn"),
+    ("1990:s", "²ˈnɪtː.ɔn ²ˈhɵnː.dra ²ˈnɪtː.ɪ.ʊs"),
+])
+def test_an_ending_after_a_colon_joins_the_word(text, expected):
+    """`intraoral phonemes "SVT:s nyheter"` broke the phrase at the colon and spelt the genitive s as
+    a letter name in a phrase of its own: 'ˈɛsː ˈveː ˈteː' / 'ˈɛsː ²ˈnyː.hɛ.tər'."""
+    from synth.frontend import analyse, format_utterance
+
+    utterance = analyse(text)
+    assert format_utterance(utterance) == expected + "\n"
+    assert len(utterance.phrases) == 1
+
+
+def test_a_clock_time_and_an_ordinal_keep_their_colon_readings():
+    from synth.frontend import analyse
+
+    words = [w.text for w in analyse("Klockan 14:30 den 3:e").words]
+    assert words == ["klockan", "fjorton", "trettio", "den", "tredje"]
