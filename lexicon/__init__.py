@@ -3,7 +3,7 @@
 Nothing outside this package knows where the lexicon files live: ask :func:`lexicon_file`, or
 :func:`project_lexicon` for the merged shipped entries.
 
-Lexicon format (the shipped ``*.tsv`` files and user lexicons given with ``--lexicon FILE``), UTF-8,
+Lexicon format (the shipped ``*.tsv`` files and user lexicons given with ``--lexicon FILE``), UTF-8 (or UTF-16 with a byte-order mark),
 one entry per line::
 
     # comment (also after an entry)
@@ -108,12 +108,9 @@ def load_lexicon(path: str | os.PathLike) -> dict[str, Entry]:
         data = path.read_bytes()
     except OSError as exc:
         raise IntraoralError(f"{path}: cannot read lexicon: {exc.strerror}") from None
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = data[:exc.start].count(b"\n") + 1
-        raise IntraoralError(f"{path}:{line}: not UTF-8 text (byte {exc.start})") from None
-    return parse_lexicon_text(text, str(path))
+    from synth.textgrid import decode_text_file
+
+    return parse_lexicon_text(decode_text_file(data, path), str(path))  # UTF-8, or UTF-16 with a BOM
 
 
 @lru_cache(maxsize=1)

@@ -409,3 +409,13 @@ def test_a_clock_time_and_an_ordinal_keep_their_colon_readings():
 
     words = [w.text for w in analyse("Klockan 14:30 den 3:e").words]
     assert words == ["klockan", "fjorton", "trettio", "den", "tredje"]
+
+
+def test_user_lexicon_in_utf16_with_bom_is_read(tmp_path):
+    """`intraoral phonemes flicka --lexicon w16.tsv` (saved as "Unicode" on Windows) said 'not UTF-8
+    text (byte 0)' where timing files and --text-file take UTF-16 with a byte-order mark."""
+    path = tmp_path / "w16.tsv"
+    path.write_bytes("flicka\tˈflɪkː.a\r\n".encode("utf-16"))  # accent 1 here, 2 in the project lexicon
+    result = run_cli("phonemes", "flicka", "--lexicon", str(path))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == "ˈflɪkː.a\n"
