@@ -24,6 +24,7 @@ import json.scanner
 import math
 import os
 import re
+import zipfile
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -332,12 +333,25 @@ def _build_from_json(text: str, path, build):
         data = json.loads(text)
     except json.JSONDecodeError:
         data = None
+    except RecursionError:
+        raise IntraoralError(f"{located(path, 1)}: invalid JSON: nested too deeply") from None
     else:
         try:
             return build(data)
         except IntraoralError:
             pass
     return build(_located_json(text, path))
+
+
+def _json_kind(value) -> str:
+    """What a JSON value is, in JSON's words (an object, a string...), for messages."""
+    if value is None:
+        return "null"
+    for kinds, name in ((bool, "true/false"), (dict, "an object"), (list, "a list"), (str, "a string"),
+                        ((int, float), "a number")):
+        if isinstance(value, kinds):
+            return name
+    return type(value).__name__
 
 
 def _line_at(text: str, value) -> int | None:
@@ -366,7 +380,7 @@ class _JsonFields:
             return []
         value = data[key]
         if not isinstance(value, list):
-            raise IntraoralError(f"{self.where(data)}: {key!r}: expected a list, found {type(value).__name__}")
+            raise IntraoralError(f"{self.where(data)}: {key!r}: expected a list, found {_json_kind(value)}")
         return value
 
     def number(self, item: dict, key: str, what: str, required: bool = True) -> float | None:
@@ -945,6 +959,10 @@ def _trajectories_from_json_data(data, text: str, path) -> Trajectories:
     provenance = data.get("provenance", [])
     if not isinstance(provenance, list):
         raise IntraoralError(f"{f.where(data)}: 'provenance' should be a list")
+    for k, item in enumerate(provenance):
+        if not isinstance(item, dict):
+            raise IntraoralError(f"{f.where(provenance)}: provenance[{k}]: expected an object (phone, parameter, "
+                                 f"time_s, value, rule), found {_json_kind(item)}")
     timeline = None
     if data.get("timeline") is not None:
         timeline = _timeline_from_json_data(data["timeline"], text, path)
@@ -962,12 +980,16 @@ def _read_trajectories_npz(path: Path) -> Trajectories:
         if missing:
             raise IntraoralError(f"{path}: array {missing[0]!r} missing: expected 'times_s' [n] and 'values' [n, 6] "
                                  f"(found {', '.join(archive.files) or 'nothing'})")
-        times = np.asarray(archive["times_s"])
-        values = np.asarray(archive["values"])
-        if "parameters" in archive.files and [str(p) for p in archive["parameters"]] != list(PARAMETERS):
-            raise IntraoralError(f"{path}: 'parameters' is {list(map(str, archive['parameters']))}, "
-                                 f"expected {list(PARAMETERS)}")
-        extra = {k: str(archive[k]) for k in ("provenance", "timeline") if k in archive.files}
+        try:
+            times = np.asarray(archive["times_s"])
+            values = np.asarray(archive["values"])
+            parameters = [str(p) for p in archive["parameters"]] if "parameters" in archive.files else None
+            extra = {k: str(archive[k]) for k in ("provenance", "timeline") if k in archive.files}
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # object arrays, damaged members
+            raise IntraoralError(f"{path}: cannot read its arrays ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__}): "
+                                 f"expected numeric 'times_s' [n] and 'values' [n, 6]") from None
+        if parameters is not None and parameters != list(PARAMETERS):
+            raise IntraoralError(f"{path}: 'parameters' is {parameters}, expected {list(PARAMETERS)}")
     if times.ndim != 1 or values.ndim != 2 or values.shape[1] != len(PARAMETERS) or values.shape[0] != times.shape[0]:
         raise IntraoralError(f"{path}: 'times_s' has shape {times.shape} and 'values' {values.shape}: expected (n,) "
                              f"and (n, {len(PARAMETERS)})")
@@ -975,7 +997,12 @@ def _read_trajectories_npz(path: Path) -> Trajectories:
         raise IntraoralError(f"{path}: 'times_s' and 'values' must hold numbers")
     times, values = times.astype(float), values.astype(float)
     _check_values(path, times, values)
-    provenance = json.loads(extra["provenance"]) if "provenance" in extra else []
+    try:
+        provenance = json.loads(extra["provenance"]) if "provenance" in extra else []
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise IntraoralError(f"{path}: 'provenance' is not JSON ({exc}): expected a JSON list of objects") from None
+    if not isinstance(provenance, list) or not all(isinstance(item, dict) for item in provenance):
+        raise IntraoralError(f"{path}: 'provenance' should be a JSON list of objects")
     timeline = None
     if extra.get("timeline"):
         timeline = parse_timeline_text(extra["timeline"], "json", f"{path}[timeline]")

@@ -419,3 +419,51 @@ def test_user_lexicon_in_utf16_with_bom_is_read(tmp_path):
     result = run_cli("phonemes", "flicka", "--lexicon", str(path))
     assert result.returncode == 0, result.stderr
     assert result.stdout == "ˈflɪkː.a\n"
+
+
+# --------------------------------------------------------------------------------------------------
+# Malformed files that were internal faults (exit 1)
+
+
+def _bad_trajectory_files(folder: Path) -> dict[str, Path]:
+    zeros = np.zeros((2, 6))
+    times = np.array([0.0, 0.01])
+    files = {"object.npz": dict(times_s=times, values=np.array([[None] * 6] * 2, dtype=object)),
+             "provenance.npz": dict(times_s=times, values=zeros, provenance=np.array("{not json"))}
+    paths = {}
+    for name, arrays in files.items():
+        np.savez(folder / name, **arrays)
+        paths[name] = folder / name
+    paths["provenance.json"] = folder / "provenance.json"
+    paths["provenance.json"].write_text('{"time": [0, 0.01], "values": [[0,0,0,0,0,0],[0,0,0,0,0,0]], '
+                                        '"provenance": [1, 2]}', encoding="utf-8")
+    paths["deep.json"] = folder / "deep.json"
+    paths["deep.json"].write_text("[" * 100000 + "]" * 100000, encoding="utf-8")
+    return paths
+
+
+@pytest.mark.parametrize("name, message", [
+    ("object.npz", "cannot read its arrays"),
+    ("provenance.npz", "'provenance' is not JSON"),
+    ("provenance.json", "provenance[0]: expected an object"),
+    ("deep.json", "invalid JSON: nested too deeply"),
+])
+def test_malformed_trajectory_files_are_bad_input(tmp_path, name, message):
+    """`intraoral epg --trajectories obj.npz` (an object array), a provenance that is no JSON or holds
+    numbers, and JSON nested 100,000 deep gave 'internal error: ValueError / JSONDecodeError /
+    TypeError / RecursionError' with exit status 1."""
+    path = _bad_trajectory_files(tmp_path)[name]
+    out = tmp_path / "e.json"
+    result = run_cli("epg", "--trajectories", str(path), "-o", str(out))
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().startswith(f"intraoral: error: {path}") and message in result.stderr
+    assert not out.exists()
+
+
+def test_json_type_names_in_messages_are_json_words(tmp_path):
+    """`'words': expected a list, found _LocatedDict` named an internal class."""
+    path = tmp_path / "w.json"
+    path.write_text('{"phones": [{"phone": "a", "start": 0, "end": 1}], "words": {"a": 1}}', encoding="utf-8")
+    result = run_cli("convert", str(path), "-o", str(tmp_path / "w.pho"))
+    assert result.returncode == 2
+    assert "'words': expected a list, found an object" in result.stderr
