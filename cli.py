@@ -164,17 +164,18 @@ def use_rules_folder(args) -> None:
         if not Path(folder).is_dir():
             raise IntraoralError(f"{folder}: --rules expects a folder of rule files")
         os.environ["INTRAORAL_RULES"] = str(folder)
-        for name in FRONT_END_RULE_FILES:  # a phonetician's edited copy that would silently do nothing
-            if (Path(folder) / name).is_file():
-                info(args, f"intraoral: warning: {Path(folder) / name} is not used: --rules DIR replaces only "
-                           f"{', '.join(RULES_DIR_FILES)}; the front end always reads the shipped rules/{name}")
+        from rules import rule_file
+
+        shipped = rule_file("phones.txt").parent
+        for path in sorted(Path(folder).iterdir()):  # a phonetician's edited copy that would silently do nothing
+            if (path.suffix in (".txt", ".tsv") and path.name not in RULES_DIR_FILES
+                    and (shipped / path.name).is_file()):
+                info(args, f"intraoral: warning: {path} is not used: --rules DIR replaces only "
+                           f"{', '.join(RULES_DIR_FILES)}; the front end always reads the shipped rules/{path.name}")
 
 
 RULES_DIR_FILES = ("durations.rules", "targets.rules", "lags.rules", "formants.rules")
-"""Rule files that ``--rules DIR`` (``INTRAORAL_RULES``) replaces."""
-FRONT_END_RULE_FILES = ("phones.txt", "repair.txt", "onsets.txt", "stress.txt", "accent.txt",
-                        "abbreviations.txt", "symbols.tsv")
-"""Shipped rule files that are always read from the package, whatever ``--rules DIR`` holds."""
+"""Rule files that ``--rules DIR`` (``INTRAORAL_RULES``) replaces; the others are always the shipped ones."""
 
 
 def timeline_from_args(args):
@@ -411,8 +412,6 @@ def run_epg(args) -> int:
         from synth.frontend import analyse
         from synth.timing import build_timeline
 
-        if not text.strip():
-            raise IntraoralError("empty text: nothing to say")
         timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
         result = result_from_timeline(timeline, model=model, collisions=args.collisions)
     epg, timeline = result.epg, result.timeline
@@ -731,11 +730,17 @@ def check_video_arguments(args) -> None:
                        frames_dir=args.frames)
 
 
+VIDEO_SUFFIXES = (".mp4", ".m4v")
+
+
 def check_video_output(path, **options) -> None:
-    """Refuse an unwritable ``path``, bad video ``options`` and a missing EGL before any work."""
+    """Refuse an unwritable ``path`` or one not named .mp4, bad video ``options`` and a missing EGL
+    before any work."""
     from render.gl import create_context
     from render.video import check_video_options
 
+    if Path(path).suffix.lower() not in VIDEO_SUFFIXES:  # the file is MP4 whatever its name says
+        raise IntraoralError(f"{path}: the video is written as MP4 (H.264 + AAC): name it .mp4")
     check_video_options(path, **options)
     create_context().release()
 

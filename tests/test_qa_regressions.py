@@ -326,3 +326,144 @@ def test_rate_and_voice_with_a_timing_file_are_refused(tmp_path, command, extra)
     assert result.returncode == 2
     assert "apply to TEXT" in result.stderr or "applies to TEXT" in result.stderr
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# The same text gives the same message everywhere
+
+
+@pytest.mark.parametrize("command, out", [("phonemes", None), ("timeline", None), ("trajectories", "t.csv"),
+                                          ("audio", "x.wav"), ("epg", "e.json"), ("plot", "p.png"),
+                                          ("synth", "x.mp4")])
+def test_blank_text_gives_the_same_line_from_every_command(tmp_path, command, out):
+    """`intraoral epg "   " -o e.json` said 'empty text: nothing to say', every other command
+    'the text is empty: there are no words to speak'."""
+    args = [command, "   "] + (["-o", str(tmp_path / out)] if out else [])
+    result = run_cli(*args)
+    assert result.returncode == 2
+    assert result.stderr.strip() == "intraoral: error: the text is empty: there are no words to speak"
+    assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------------------------------
+# Packaging
+
+
+def test_every_data_file_the_packages_read_is_in_the_package_data():
+    """pyproject's package-data listed render/shaders/*.glsl, but the shaders are .vert and .frag:
+    a non-editable `pip install .` had no shaders, so no picture could be drawn."""
+    import fnmatch
+    import tomllib
+
+    repo = Path(__file__).resolve().parents[1]
+    config = tomllib.loads((repo / "pyproject.toml").read_text(encoding="utf-8"))
+    package_data = config["tool"]["setuptools"]["package-data"]
+    missing = []
+    for package in ("rules", "lexicon", "render", "synth"):
+        for path in (repo / package).rglob("*"):
+            relative = path.relative_to(repo / package).as_posix()
+            if (not path.is_file() or path.suffix in (".py", ".pyc") or "__pycache__" in relative
+                    or relative.startswith(".")):
+                continue
+            if not any(fnmatch.fnmatch(relative, pattern) for pattern in package_data.get(package, [])):
+                missing.append(f"{package}/{relative}")
+    assert missing == []
+
+
+# --------------------------------------------------------------------------------------------------
+# Video file names
+
+
+@pytest.mark.parametrize("command, name", [("synth", "x.avi"), ("demo", "demo"), ("render", "x.mkv")])
+def test_a_video_not_named_mp4_is_refused_before_any_work(tmp_path, command, name):
+    """`intraoral synth hej -o x.avi` wrote an MP4 container under the name x.avi."""
+    out = tmp_path / name
+    args = {"synth": ["synth", "hej"], "demo": ["demo"], "render": ["render", str(tmp_path / "t.csv")]}[command]
+    result = run_cli(*args, "-o", str(out))
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"intraoral: error: {out}: the video is written as MP4 (H.264 + AAC): name it .mp4"
+    assert not out.exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# Front end: inflections after a colon
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("SVT:s nyheter", "ˈɛsː ˈveː ˈteːs ²ˈnyː.hɛ.tər"),
+    ("tv:n", "tɛ.ˈveːn"),
+    ("1990:s", "²ˈnɪtː.ɔn ²ˈhɵnː.dra ²ˈnɪtː.ɪ.ʊs"),
+])
+def test_an_ending_after_a_colon_joins_the_word(text, expected):
+    """`intraoral phonemes "SVT:s nyheter"` broke the phrase at the colon and spelt the genitive s as
+    a letter name in a phrase of its own: 'ˈɛsː ˈveː ˈteː' / 'ˈɛsː ²ˈnyː.hɛ.tər'."""
+    from synth.frontend import analyse, format_utterance
+
+    utterance = analyse(text)
+    assert format_utterance(utterance) == expected + "\n"
+    assert len(utterance.phrases) == 1
+
+
+def test_a_clock_time_and_an_ordinal_keep_their_colon_readings():
+    from synth.frontend import analyse
+
+    words = [w.text for w in analyse("Klockan 14:30 den 3:e").words]
+    assert words == ["klockan", "fjorton", "trettio", "den", "tredje"]
+
+
+def test_user_lexicon_in_utf16_with_bom_is_read(tmp_path):
+    """`intraoral phonemes flicka --lexicon w16.tsv` (saved as "Unicode" on Windows) said 'not UTF-8
+    text (byte 0)' where timing files and --text-file take UTF-16 with a byte-order mark."""
+    path = tmp_path / "w16.tsv"
+    path.write_bytes("flicka\tˈflɪkː.a\r\n".encode("utf-16"))  # accent 1 here, 2 in the project lexicon
+    result = run_cli("phonemes", "flicka", "--lexicon", str(path))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == "ˈflɪkː.a\n"
+
+
+# --------------------------------------------------------------------------------------------------
+# Malformed files that were internal faults (exit 1)
+
+
+def _bad_trajectory_files(folder: Path) -> dict[str, Path]:
+    zeros = np.zeros((2, 6))
+    times = np.array([0.0, 0.01])
+    files = {"object.npz": dict(times_s=times, values=np.array([[None] * 6] * 2, dtype=object)),
+             "provenance.npz": dict(times_s=times, values=zeros, provenance=np.array("{not json"))}
+    paths = {}
+    for name, arrays in files.items():
+        np.savez(folder / name, **arrays)
+        paths[name] = folder / name
+    paths["provenance.json"] = folder / "provenance.json"
+    paths["provenance.json"].write_text('{"time": [0, 0.01], "values": [[0,0,0,0,0,0],[0,0,0,0,0,0]], '
+                                        '"provenance": [1, 2]}', encoding="utf-8")
+    paths["deep.json"] = folder / "deep.json"
+    paths["deep.json"].write_text("[" * 100000 + "]" * 100000, encoding="utf-8")
+    return paths
+
+
+@pytest.mark.parametrize("name, message", [
+    ("object.npz", "cannot read its arrays"),
+    ("provenance.npz", "'provenance' is not JSON"),
+    ("provenance.json", "provenance[0]: expected an object"),
+    ("deep.json", "invalid JSON: nested too deeply"),
+])
+def test_malformed_trajectory_files_are_bad_input(tmp_path, name, message):
+    """`intraoral epg --trajectories obj.npz` (an object array), a provenance that is no JSON or holds
+    numbers, and JSON nested 100,000 deep gave 'internal error: ValueError / JSONDecodeError /
+    TypeError / RecursionError' with exit status 1."""
+    path = _bad_trajectory_files(tmp_path)[name]
+    out = tmp_path / "e.json"
+    result = run_cli("epg", "--trajectories", str(path), "-o", str(out))
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().startswith(f"intraoral: error: {path}") and message in result.stderr
+    assert not out.exists()
+
+
+def test_json_type_names_in_messages_are_json_words(tmp_path):
+    """`'words': expected a list, found _LocatedDict` named an internal class."""
+    path = tmp_path / "w.json"
+    path.write_text('{"phones": [{"phone": "a", "start": 0, "end": 1}], "words": {"a": 1}}', encoding="utf-8")
+    result = run_cli("convert", str(path), "-o", str(tmp_path / "w.pho"))
+    assert result.returncode == 2
+    assert "'words': expected a list, found an object" in result.stderr
