@@ -141,6 +141,9 @@ def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 continue
             if rule.after == "E" and not base.endswith(("er", "el")):
                 continue
+            if rule.after == "W" and (not last_letter_vowel or len(syllables) != 1
+                                      or not is_long_vowel_final(syllables[-1])):
+                continue
             phones, stresses = flatten(syllables)
             if rule.after == "T":
                 shorten = repair_rules()["shorten"]
@@ -158,6 +161,12 @@ def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 accent = 1
             return result, accent
     return None
+
+
+def is_long_vowel_final(syllable: Syllable) -> bool:
+    """True when the syllable ends in a long vowel (sjö, sko)."""
+    last = syllable.phones[-1]
+    return phoneset.is_vowel(last) and phoneset.is_long(last)
 
 
 def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:

@@ -448,11 +448,14 @@ def _lower_before_r(phones: list[str]) -> None:
                 phones[i] = new[0]
 
 
-def _long_vowel_before_single_consonant(syllable: Syllable) -> None:
+def _long_vowel_before_single_consonant(syllable: Syllable, letter: str) -> None:
     """A stressed final vowel spelt with a single consonant after it is long (soldat: espeak-ng
-    writes a short a): ``[lengthen]``, and a long consonant after it is shortened."""
+    writes a short a): ``[lengthen]`` (a short e spelt e -> eː: apotek), and a long consonant after
+    it is shortened."""
     v = vowel_index(syllable)
     longer = repair_rules()["lengthen"].get((syllable.phones[v],))
+    if (letter, syllable.phones[v]) in _LONG_BY_LETTER:
+        longer = (_LONG_BY_LETTER[(letter, syllable.phones[v])],)
     if longer:
         syllable.phones[v] = longer[0]
         for k in range(v + 1, len(syllable.phones)):
@@ -463,7 +466,7 @@ _SINGLE_FINAL = set("bdfgklprstv")
 """Consonant letters after which a stressed word-final vowel letter is long (vas, hat, tak); m and n
 are left out (dum, hem are short), and so are j and x."""
 _SINGLE_MEDIAL = _SINGLE_FINAL | set("mn")
-_LONG_BY_LETTER = {("e", "ɛ"): "eː"}
+_LONG_BY_LETTER = {("e", "ɛ"): "eː", ("e", "ə"): "eː"}
 
 
 def _long_before_single_consonant(word: str, phones: list[str], stresses: list[int]) -> None:
@@ -493,6 +496,23 @@ def _long_before_single_consonant(word: str, phones: list[str], stresses: list[i
     phones[v] = longer
     if v + 1 < len(phones) and not is_vowel(phones[v + 1]) and is_long(phones[v + 1]):
         phones[v + 1] = phoneset.shorten(phones[v + 1])
+
+
+LOAN_INFLECTIONS = ("ernas", "arnas", "erna", "arna", "ens", "ets", "en", "et", "er", "ar")
+"""Endings after which a loanword keeps the stress of its final-stress ending (studenten,
+universitetet, turister): the stressed vowel is then counted from the end past the ending's vowels."""
+
+
+def _inflected_loan(word: str) -> int:
+    """For a loanword with a final-stress ending (``rules/stress.txt``) plus an ending of
+    :data:`LOAN_INFLECTIONS`, the position from the end (1 = last) of its stressed vowel; else 0.
+    The part before the ending must have two vowel letters or more."""
+    for ending in LOAN_INFLECTIONS:
+        stem = word[:-len(ending)]
+        if (word.endswith(ending) and stem.endswith(final_stress_endings())
+                and sum(c in _VOWEL_LETTERS for c in stem) >= 2):
+            return 1 + sum(c in _VOWEL_LETTERS for c in ending)
+    return 0
 
 
 def _spelling_final(word: str, phones: list[str], stresses: list[int]) -> None:
@@ -534,6 +554,8 @@ def _lower_before_retroflex(phones: list[str]) -> None:
 
 
 _PLURAL_OR = {"or": 1, "ors": 1, "orna": 2, "ornas": 2}
+AGENT_OR = ("kt",)
+"""Letters before -or that make it the agent-noun ending ɔr, not the plural ʊr (doktor, traktor)."""
 
 
 def _plural_or(word: str, syllables: list[Syllable]) -> None:
@@ -541,7 +563,7 @@ def _plural_or(word: str, syllables: list[Syllable]) -> None:
     stjärnorna) is ʊ; espeak-ng writes ɔ."""
     rule = repair_rules()["plural-or"]
     for ending, back in _PLURAL_OR.items():
-        if word.endswith(ending) and len(syllables) > back:
+        if word.endswith(ending) and len(syllables) > back and not word[:-len(ending)].endswith(AGENT_OR):
             syllable = syllables[-back]
             v = vowel_index(syllable)
             if not syllable.stress and (syllable.phones[v],) in rule:
@@ -693,6 +715,11 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
         for i in vowels:
             stresses[i] = 0
         stresses[vowels[-1]] = 1
+    loan_back = _inflected_loan(word)
+    if not final_stress and loan_back and len(vowels) > loan_back:
+        for i in vowels:
+            stresses[i] = 0
+        stresses[vowels[-loan_back]] = 1
     ending = max((e for e in stress_endings()["ending-stress"] if word.endswith(e)), key=len, default="")
     back = sum(c in _VOWEL_LETTERS for c in ending)
     if ending and len(vowels) > back:
@@ -735,7 +762,7 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
     _reduce_final(syllables)
     _plural_or(word, syllables)
     if final_stress and syllables[-1].stress == 1 and word[-1] in _CONSONANT_LETTERS and word[-2] in _VOWEL_LETTERS:
-        _long_vowel_before_single_consonant(syllables[-1])
+        _long_vowel_before_single_consonant(syllables[-1], word[-2])
     enforce_quantity(syllables)
     accent = choose_accent(word, syllables)
     return syllables, accent, switched
@@ -749,7 +776,7 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
 @dataclass(frozen=True)
 class Inflection:
     ending: str
-    after: str  # C after a consonant letter, V after a vowel letter (unstressed last syllable),
+    after: str  # W after a stressed long vowel (sjö-n), C after a consonant letter, V after a vowel letter (unstressed last syllable),
     # S after the stem of a lexicon word in -a (the -a taken off), T the same with the stressed vowel
     # shortened, E after a lexicon word in -er or -el
     accent: int | None  # None = keep the base word's accent
@@ -763,8 +790,8 @@ def inflection_rules() -> tuple[Inflection, ...]:
     rules = []
     for number, line in _rule_lines("inflection.txt"):
         parts = line.split()
-        if len(parts) < 4 or parts[1] not in ("C", "V", "S", "T", "E") or parts[2] not in ("1", "2", "keep"):
-            raise IntraoralError(f"{path}:{number}:1: expected 'ending C|V|S|T|E 1|2|keep phones...'")
+        if len(parts) < 4 or parts[1] not in ("C", "V", "S", "T", "E", "W") or parts[2] not in ("1", "2", "keep"):
+            raise IntraoralError(f"{path}:{number}:1: expected 'ending C|V|W|S|T|E 1|2|keep phones...'")
         for p in parts[3:]:
             if not phoneset.is_phone(p):
                 raise IntraoralError(f"{path}:{number}:1: {p!r} is not a phone of the set")
