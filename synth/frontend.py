@@ -32,7 +32,7 @@ from synth import phoneset
 from synth.errors import IntraoralError
 from synth.espeak_phonemes import phonemize_words
 from synth.normalise import normalise
-from synth.syllabify import (destress, enforce_quantity, final_stress_endings, flatten, format_word, from_espeak, inflection_rules,
+from synth.syllabify import (destress, enforce_quantity, final_stress_endings, stress_endings, flatten, format_word, from_espeak, inflection_rules,
                               repair_rules, retroflex_fusion, stresses_primary, syllabify,
                               without_final_a)
 from synth.types import Syllable, Utterance, Word
@@ -212,14 +212,11 @@ UNSTRESSED_PREFIXES = ("för",)
 def _plausible_joint(first: str, rest: str) -> bool:
     """False for splits that are not compounds: a second part in :data:`NOT_A_LAST_PART`; a 3-letter
     second part with e as its vowel (fin+ger) or made of a consonant + a supine or definite ending
-    (bli+vit, -en, -et); the same consonant letter on both sides of the joint after a single one
-    (kom+mun is kommun)."""
+    (bli+vit, -en, -et). (The same consonant on both sides of the joint is allowed: sol+ljus, though
+    kom+mun would then be a compound; kommun is in the lexicon.)"""
     if rest in NOT_A_LAST_PART:
         return False
     if len(rest) == 3 and (rest[1] == "e" or rest[1:] in ("it", "et", "en", "ig")):
-        return False
-    if (len(first) >= 2 and first[-1] == rest[0] and first[-1] not in _VOWEL_LETTERS
-            and first[-2] in _VOWEL_LETTERS):
         return False
     return True
 
@@ -269,8 +266,8 @@ INITIAL_LETTER_PAIRS = frozenset(
 vowel after its first letter or with one of these: sju+kdom is not a split)."""
 
 MIN_UNKNOWN_PART = 4
-"""Fewest letters of the part espeak-ng must pronounce when only one part of a compound is known
-(one fewer after a first part of two or more syllables: sommar+lov)."""
+"""Fewest letters of the part espeak-ng must pronounce when only the second part of a compound is
+known (klass+rum); after a known first part, one fewer (mat+sal)."""
 
 
 @dataclass(frozen=True)
@@ -283,10 +280,22 @@ class HalfKnownSplit:
     unknown: str
 
 
+def _only_an_ending(part: str) -> bool:
+    """True when ``part`` is consonant letters + an inflectional or unstressed ending (g+rar... : fin+grar
+    is fingrar, ord+nar is ordnar): not a word of its own."""
+    k = 0
+    while k < len(part) and part[k] not in _VOWEL_LETTERS:
+        k += 1
+    tail = part[k:]
+    endings = {rule.ending for rule in inflection_rules()} | set(stress_endings()["short-suffixes"])
+    return tail in endings
+
+
 def _half_known_split(word: str, lex: dict) -> HalfKnownSplit | None:
     """A split of an unknown word into a known part (:func:`_head_part` first, or a lexicon or
     inflected word second) and a part of 4+ letters for espeak-ng: sko(la)+väska, bok+handel,
-    bord+s+lampa; klass+rum. The longest known first part wins; a known second part is tried only
+    bord+s+lampa; klass+rum; after a known first part the espeak-ng part may have 3 letters (mat+sal,
+    sommar+lov) if :func:`_plausible_joint` allows it. The longest known first part wins; a known second part is tried only
     when no first part is known. The espeak-ng part must begin (after the first part) with a
     consonant letter and not with a suffix of :data:`NOT_A_SECOND_PART`; words ending as loanwords
     (``rules/stress.txt``) are not split."""
@@ -303,8 +312,9 @@ def _half_known_split(word: str, lex: dict) -> HalfKnownSplit | None:
                 if not rest.startswith(link):
                     continue
                 rest = rest[1:]
-            shortest = MIN_UNKNOWN_PART - 1 if len(head) >= 2 else MIN_UNKNOWN_PART
-            if (len(rest) < shortest or rest[0] in _VOWEL_LETTERS
+            shortest = MIN_UNKNOWN_PART - 1
+            if (len(rest) < shortest or rest[0] in _VOWEL_LETTERS or not _plausible_joint(word[:cut] + link, rest)
+                    or _only_an_ending(rest)
                     or (rest[1] not in _VOWEL_LETTERS and rest[:2] not in INITIAL_LETTER_PAIRS)
                     or rest.startswith(NOT_A_SECOND_PART) or (rest.startswith("s") and rest[1:].startswith(NOT_A_SECOND_PART))):
                 continue
