@@ -541,6 +541,19 @@ def _short_before_j(phones: list[str], stresses: list[int]) -> None:
             phones[i] = rules[(phones[i],)][0]
 
 
+def _long_e(word: str, phones: list[str], stresses: list[int]) -> None:
+    """A stressed long ɛː spelt e (not before r) is eː: espeak-ng says ɛː in loans (chef, museum).
+    Spelling and phones are aligned by vowels."""
+    letters = [i for i, c in enumerate(word) if c in _VOWEL_LETTERS]
+    vowels = [i for i, p in enumerate(phones) if is_vowel(p)]
+    if len(letters) != len(vowels):
+        return
+    for pos, v in zip(letters, vowels):
+        if (stresses[v] and phones[v] == "ɛː" and word[pos] == "e"
+                and not (v + 1 < len(phones) and phoneset.base_symbol(phones[v + 1]) == "r")):
+            phones[v] = "eː"
+
+
 def _lower_before_retroflex(phones: list[str]) -> None:
     """The ``[before-r]`` lowering before a retroflex espeak-ng wrote without its r (värst, person:
     ɛ -> æ): a retroflex is always an r + dental, so the vowel before it stands before r."""
@@ -732,6 +745,7 @@ def from_espeak(word: str, tokens: tuple[str, ...]) -> tuple[list[Syllable], int
             stresses[i] = 0  # espeak-ng's secondary stress before the primary (ˌsituaˈtion): Swedish has none
     _pretonic_o(word, phones, stresses)
     _long_before_single_consonant(word, phones, stresses)
+    _long_e(word, phones, stresses)
     primary = stresses.index(1)
     schwa = rules["pretonic-schwa"]
     for i in vowels:

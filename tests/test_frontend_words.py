@@ -96,7 +96,7 @@ def test_held_out_words_not_in_the_lexicon(capsys):
         print(f"\nheld-out words (not in the lexicon): {accuracy:.1%} of {len(HELD_OUT_CASES)} right; misses:")
         for m in misses:
             print("  " + m)
-    assert accuracy >= 0.905  # measured 92.8% (386 of 416); a small margin so regressions show
+    assert accuracy >= 0.905  # measured 93.0% (387 of 416); a small margin so regressions show
 
 
 def test_inflection_and_compound_rules_rebuild_lexicon_words(capsys):
