@@ -35,15 +35,14 @@ def read_text_argument(args: argparse.Namespace) -> str | None:
     if args.text is not None and args.text_file is not None:
         raise IntraoralError("give either TEXT or --text-file, not both")
     if args.text_file is not None:
+        from synth.textgrid import decode_text_file
+
         path = Path(args.text_file)
         try:
             data = path.read_bytes()
         except OSError as exc:
             raise IntraoralError(f"{path}: cannot read text file: {exc.strerror}") from None
-        try:
-            return data.decode("utf-8-sig")
-        except UnicodeDecodeError as exc:
-            raise IntraoralError(f"{path}: byte {exc.start}: not UTF-8 text") from None
+        return decode_text_file(data, path)  # UTF-8 (BOM optional) or UTF-16 with BOM (Windows "Unicode")
     if args.text == "-":
         return sys.stdin.read()
     if args.text is None and getattr(args, "_text_required", True):
@@ -151,7 +150,7 @@ def register_timing(sub, parent) -> None:
     rate_and_rules(p)
     p.set_defaults(run=run_plot)
 
-    p = sub.add_parser("rules", parents=[parent], help="check the timing and trajectory rule files")
+    p = sub.add_parser("rules", parents=[parent], help="check the timing, trajectory and formant rule files")
     p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files to check")
     p.set_defaults(run=run_rules)
 
@@ -165,6 +164,17 @@ def use_rules_folder(args) -> None:
         if not Path(folder).is_dir():
             raise IntraoralError(f"{folder}: --rules expects a folder of rule files")
         os.environ["INTRAORAL_RULES"] = str(folder)
+        for name in FRONT_END_RULE_FILES:  # a phonetician's edited copy that would silently do nothing
+            if (Path(folder) / name).is_file():
+                info(args, f"intraoral: warning: {Path(folder) / name} is not used: --rules DIR replaces only "
+                           f"{', '.join(RULES_DIR_FILES)}; the front end always reads the shipped rules/{name}")
+
+
+RULES_DIR_FILES = ("durations.rules", "targets.rules", "lags.rules", "formants.rules")
+"""Rule files that ``--rules DIR`` (``INTRAORAL_RULES``) replaces."""
+FRONT_END_RULE_FILES = ("phones.txt", "repair.txt", "onsets.txt", "stress.txt", "accent.txt",
+                        "abbreviations.txt", "symbols.tsv")
+"""Shipped rule files that are always read from the package, whatever ``--rules DIR`` holds."""
 
 
 def timeline_from_args(args):
@@ -177,6 +187,8 @@ def timeline_from_args(args):
     if timing is not None:
         if text_given:
             raise IntraoralError("give either TEXT or --timing FILE, not both")
+        if args.rate != 1.0:  # it would silently do nothing
+            raise IntraoralError("--rate applies to TEXT; with --timing FILE the times are the file's own")
         from synth.formats import read_timeline
 
         return read_timeline(timing)
@@ -264,6 +276,13 @@ def run_plot(args) -> int:
         traj = read_trajectories(args.trajectories)
         if args.timing is not None:
             timeline = read_timeline(args.timing)
+            from synth.types import FRAME_RATE_HZ
+
+            traj_s = traj.n_frames / FRAME_RATE_HZ
+            if abs(timeline.duration_s - traj_s) > 0.05 * max(traj_s, timeline.duration_s):
+                print(f"intraoral: warning: {args.timing} lasts {timeline.duration_s:.3f} s but "
+                      f"{args.trajectories} {traj_s:.3f} s: the phone labels may belong to another utterance",
+                      file=sys.stderr)
         title = Path(args.trajectories).name
     else:
         timeline = timeline_from_args(args)
@@ -285,6 +304,11 @@ def run_rules(args) -> int:
               "targets.rules": f"{len(targets.blocks)} phone blocks, "
                                f"{sum(len(b.targets) for b in targets.blocks)} parameter targets",
               "lags.rules": f"{len(lags.lags)} lag, {len(lags.reaches)} reach rules"}
+    from synth.formant import load_formant_rules
+
+    formants = load_formant_rules()  # the audio's rule file, which --rules DIR replaces too
+    paths.append(Path(formants.path))
+    counts["formants.rules"] = f"{len(formants.phones)} phones, {len(formants.settings)} settings"
     for path in paths:
         print(f"{path}: ok ({counts[path.name]})")
     return 0
@@ -543,9 +567,12 @@ def audio_for_arguments(args):
         text = read_text_argument(args)
         if text is None:
             raise IntraoralError("no text given: pass TEXT, '-' for standard input or --text-file FILE")
-        from synth.espeak_voice import espeak_voice
+        from synth.espeak_voice import espeak_voice, espeak_words_per_minute
+        from synth.frontend import analyse
 
-        samples, rate, timeline = espeak_voice(text)
+        espeak_words_per_minute(args.rate)  # a rate espeak-ng cannot speak fails before any work
+        analyse(text, user_lexicons=args.lexicon)  # the same text (and lexicon) checks as every other command
+        samples, rate, timeline = espeak_voice(text, rate=args.rate)
         if args.sample_rate is not None and args.sample_rate != rate:
             from scipy.signal import resample_poly
 
@@ -700,11 +727,16 @@ def register_synth(sub, parent) -> None:
 
 def check_video_arguments(args) -> None:
     """Refuse bad video options and a missing EGL before any synthesis work is done."""
+    check_video_output(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
+                       frames_dir=args.frames)
+
+
+def check_video_output(path, **options) -> None:
+    """Refuse an unwritable ``path``, bad video ``options`` and a missing EGL before any work."""
     from render.gl import create_context
     from render.video import check_video_options
 
-    check_video_options(args.output, view=args.view, size=args.size, fps=args.fps, background=args.background,
-                        frames_dir=args.frames)
+    check_video_options(path, **options)
     create_context().release()
 
 
@@ -717,6 +749,9 @@ def run_synth(args) -> int:
     if args.timing is not None:
         if text is not None:
             raise IntraoralError("give either TEXT or --timing (with --audio), not both")
+        if args.voice != "formant" or args.rate != 1.0:  # options that would silently do nothing
+            raise IntraoralError("--voice and --rate apply to TEXT; with --timing FILE the times (and --audio) "
+                                 "are the file's own")
         result = pipeline.result_from_files(args.timing, args.audio, model=args.model)
     elif args.audio is not None:
         raise IntraoralError("--audio needs --timing FILE (the phone timing of that audio)")
@@ -734,10 +769,11 @@ def run_demo(args) -> int:
     from synth import pipeline
     from synth.frontend import format_utterance
 
+    options = {"view": "sagittal", "size": "640x480", "fps": 50.0}
+    check_video_output(args.output, **options)  # before the analysis is printed or any work is done
     result = pipeline.synthesise(DEMO_TEXT)
     sys.stdout.write(format_utterance(result.utterance))
-    result.write_video(args.output, view="sagittal", size="640x480", fps=50.0,
-                       progress=not getattr(args, "quiet", False))
+    result.write_video(args.output, **options, progress=not getattr(args, "quiet", False))
     info(args, f"wrote {args.output} ({result.duration_s:.2f} s of {DEMO_TEXT!r})")
     return 0
 
