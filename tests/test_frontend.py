@@ -332,3 +332,14 @@ def test_compounds_with_one_part_from_espeak():
     assert texts[:2] == ["²ˈskuːl.ˌvɛsː.ka", "²ˈbuːk.ˌhanː.dəl"]
     assert [w.source for w in u.words] == ["compound", "compound", "espeak", "espeak"]
     assert u.words[2].phones[:3] == ["ɧ", "ʉː", "k"]
+
+
+def test_cli_json_names_inflected_and_compound_sources():
+    """`intraoral phonemes --format json` reports where each pronunciation came from (README)."""
+    result = run_cli("phonemes", "--format", "json", "Borden i skolväskan, studenten.")
+    assert result.returncode == 0, result.stderr
+    words = {w["text"]: w for w in json.loads(result.stdout)["words"]}
+    assert words["borden"]["source"] == "inflected" and words["borden"]["accent"] == 1
+    assert words["skolväskan"]["source"] == "compound" and words["skolväskan"]["accent"] == 2
+    assert [s["stress"] for s in words["skolväskan"]["syllables"]] == [1, 2, 0]
+    assert [s["stress"] for s in words["studenten"]["syllables"]] == [0, 1, 0]  # the loan keeps -ent's stress
