@@ -182,10 +182,22 @@ def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
     """
     if word.endswith(final_stress_endings()):
         return None  # a loanword ending (lek+tio+n is lektion, not a compound)
-    n = len(word)
-    for cut in range(n - MIN_COMPOUND_PART, MIN_COMPOUND_PART - 1, -1):
-        head_syllables = _head_part(word[:cut], lex)
-        if head_syllables is None:
+    for cut, head_syllables, link, rest in _head_splits(word, lex, len(word) - MIN_COMPOUND_PART):
+        if len(rest) < MIN_COMPOUND_PART or not _plausible_joint(word[:cut] + link, rest):
+            continue
+        second = _known(rest, lex)
+        if second is None or (rest not in lex and rest[0] in _VOWEL_LETTERS):
+            continue
+        return _join_compound(head_syllables, link, second[0])
+    return None
+
+
+def _head_splits(word: str, lex, last_cut: int):
+    """Candidate splits of ``word`` behind a known first part, longest first part first: yields
+    ``(cut, head syllables, link, rest)`` with the linking ``s`` tried after no link."""
+    for cut in range(last_cut, MIN_COMPOUND_PART - 1, -1):
+        head = _head_part(word[:cut], lex)
+        if head is None:
             continue
         for link in ("", "s"):
             rest = word[cut:]
@@ -193,13 +205,7 @@ def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 if not rest.startswith(link):
                     continue
                 rest = rest[len(link):]
-            if len(rest) < MIN_COMPOUND_PART or not _plausible_joint(word[:cut] + link, rest):
-                continue
-            second = _known(rest, lex)
-            if second is None or (rest not in lex and rest[0] in _VOWEL_LETTERS):
-                continue
-            return _join_compound(head_syllables, link, second[0])
-    return None
+            yield cut, head, link, rest
 
 
 NOT_A_LAST_PART = ("tio",)
@@ -302,23 +308,14 @@ def _half_known_split(word: str, lex: dict) -> HalfKnownSplit | None:
     if word.endswith(final_stress_endings()):
         return None
     n = len(word)
-    for cut in range(n - MIN_UNKNOWN_PART + 1, MIN_COMPOUND_PART - 1, -1):
-        head = _head_part(word[:cut], lex)
-        if head is None:
+    for cut, head, link, rest in _head_splits(word, lex, n - MIN_UNKNOWN_PART + 1):
+        shortest = MIN_UNKNOWN_PART - 1
+        if (len(rest) < shortest or rest[0] in _VOWEL_LETTERS or not _plausible_joint(word[:cut] + link, rest)
+                or _only_an_ending(rest)
+                or (rest[1] not in _VOWEL_LETTERS and rest[:2] not in INITIAL_LETTER_PAIRS)
+                or rest.startswith(NOT_A_SECOND_PART) or (rest.startswith("s") and rest[1:].startswith(NOT_A_SECOND_PART))):
             continue
-        for link in ("", "s"):
-            rest = word[cut:]
-            if link:
-                if not rest.startswith(link):
-                    continue
-                rest = rest[1:]
-            shortest = MIN_UNKNOWN_PART - 1
-            if (len(rest) < shortest or rest[0] in _VOWEL_LETTERS or not _plausible_joint(word[:cut] + link, rest)
-                    or _only_an_ending(rest)
-                    or (rest[1] not in _VOWEL_LETTERS and rest[:2] not in INITIAL_LETTER_PAIRS)
-                    or rest.startswith(NOT_A_SECOND_PART) or (rest.startswith("s") and rest[1:].startswith(NOT_A_SECOND_PART))):
-                continue
-            return HalfKnownSplit(tuple(head), True, link, rest)
+        return HalfKnownSplit(tuple(head), True, link, rest)
     for cut in range(MIN_UNKNOWN_PART, n - MIN_COMPOUND_PART + 1):
         first, rest = word[:cut], word[cut:]
         if (first[-1] in _VOWEL_LETTERS or rest[0] in _VOWEL_LETTERS
