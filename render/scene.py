@@ -40,15 +40,23 @@ DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
 """A dark slate: translucent tissue and lit electrodes read well against it."""
 
 # Colours (RGB 0..1) and opacities of the tissues.
-TONGUE_RGBA = (0.84, 0.38, 0.40, 1.0)
+TONGUE_RGBA = (0.86, 0.42, 0.44, 1.0)
 TONGUE_SECTION = (0.66, 0.22, 0.26)
 """The cut muscle of the tongue (the sagittal view's section)."""
 TONGUE_MUCOSA = (0.88, 0.46, 0.47)
 """The tongue's surface layer, a thin lighter band along the dorsum of the section."""
-PALATE_RGBA = (0.93, 0.64, 0.64, 0.32)
-TEETH_RGBA = (0.96, 0.94, 0.86, 0.88)
-JAW_RGBA = (0.82, 0.76, 0.68, 0.20)
+PALATE_RGBA = (0.95, 0.66, 0.68, 0.26)
+"""The hard palate's mucosa, translucent so the tongue shows through it."""
+TEETH_RGBA = (0.97, 0.93, 0.82, 1.0)
+"""Ivory enamel, drawn opaque (with depth) so the teeth stand apart from the pink tissue."""
+JAW_RGBA = (0.90, 0.55, 0.58, 0.24)
+"""The lower gums and floor of the mouth: pinker and darker than the palate."""
+MANDIBLE_SECTION = (0.90, 0.84, 0.74)
+"""The cut face of the mandible (bone) in the sagittal view."""
 PALATE_SECTION = (0.90, 0.72, 0.68)
+TONGUE_RIM = 0.35
+"""Rim light on the opaque tongue: a pale edge that lifts its outline off the background."""
+TEETH_RIM = 0.25
 ELECTRODE_OFF = (0.42, 0.44, 0.48)
 ELECTRODE_ON = (1.00, 0.72, 0.10)
 
@@ -95,6 +103,8 @@ class ViewSpec:
     """Faces culled on the opaque palate of the palate view (``None``: both sides drawn)."""
     ghost_cull: str | None = None
     """Faces culled on the translucent tongue of the palate view."""
+    teeth_cull: str | None = None
+    """Faces culled on the opaque teeth (``None``: both sides drawn, as where the cut opens them)."""
 
 
 VIEW_SPECS: dict[str, ViewSpec] = {
@@ -102,7 +112,7 @@ VIEW_SPECS: dict[str, ViewSpec] = {
                          clip_plane=(0.0, 1.0, 0.0, 0.0), section=True, translucent_cull=("back",),
                          tongue_cull="front"),
     "three-quarter": ViewSpec(toward_eye=(-0.50, -1.00, 0.80), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
-                              clip_plane=None, translucent_cull=("front",), frame_jaw=False),
+                              clip_plane=None, translucent_cull=("front",)),
     "palate": ViewSpec(toward_eye=(0.0, 0.0, -1.0), up=(-1.0, 0.0, 0.0), fov_y_deg=20.0,
                        clip_plane=None, show_jaw=False, show_electrodes=True, tongue_ghost=True,
                        frame_palate_only=True, opaque_cull="front"),
@@ -187,12 +197,17 @@ def parameter_ranges(model) -> np.ndarray:
 
 
 def framing_points(model, *, jaw: bool = True) -> np.ndarray:
-    """Points the fixed camera must keep in view [shape=(n, 3)] mm: the palate, the jaw at rest
-    and at the ends of JH's range, and the tongue at rest and at each parameter's extremes (one at
-    a time, ranges from the model's parameter table)."""
+    """Points the fixed camera must keep in view [shape=(n, 3)] mm: the palate, the lower teeth
+    (the whole jaw when the model has no separate teeth) at rest and at the ends of JH's range, and
+    the tongue at rest and at each parameter's extremes (one at a time, ranges from the model's
+    parameter table). The jaw's outer tissue (floor of the mouth, far sides) may run off the edge:
+    framing it would shrink the mouth to a small picture in the middle."""
     ranges = parameter_ranges(model)
     rest = np.asarray(model.rest_vertices, dtype=np.float64)
     jaw_rest, jaw_in_view = np.asarray(model.jaw_vertices, dtype=np.float64), jaw
+    lower_teeth = teeth_mask(model, "jaw")
+    if lower_teeth.any():
+        jaw_rest = jaw_rest[lower_teeth]
     parts = [rest, np.asarray(model.palate_vertices, dtype=np.float64)]
     if jaw_in_view:
         rotations, translations = model.jaw_transform(ranges[0].copy())
@@ -244,6 +259,17 @@ def teeth_mask(model, part: str) -> np.ndarray:
 
 def _part_colours(mask: np.ndarray, tissue_rgba, teeth_rgba) -> np.ndarray:
     return np.where(mask[:, None], np.asarray(teeth_rgba, np.float32), np.asarray(tissue_rgba, np.float32))
+
+
+def _split_part(ctx, programs, vertices, faces, teeth: np.ndarray, tissue_rgba):
+    """(tissue mesh, teeth mesh or ``None``) of one part: a face belongs to the teeth when all its
+    corners are teeth vertices (the teeth are separate components, so none is mixed)."""
+    faces = np.asarray(faces, dtype=np.int64)
+    on_teeth = teeth[faces].all(axis=1)
+    colours = _part_colours(teeth, tissue_rgba, TEETH_RGBA)
+    tissue = SurfaceBuffers(ctx, programs, vertices, faces[~on_teeth], colours)
+    teeth_mesh = SurfaceBuffers(ctx, programs, vertices, faces[on_teeth], colours) if on_teeth.any() else None
+    return tissue, teeth_mesh
 
 
 # --------------------------------------------------------------------------------------------------
@@ -354,10 +380,16 @@ class Renderer:
         ctx.enable_direct(GL_CLIP_DISTANCE0)
         self._tongue = SurfaceBuffers(ctx, programs, model.rest_vertices, model.faces, TONGUE_RGBA,
                                       dynamic=True)
-        self._palate = SurfaceBuffers(ctx, programs, model.palate_vertices, model.palate_faces,
-                                      _part_colours(teeth_mask(model, "palate"), PALATE_RGBA, TEETH_RGBA))
-        self._jaw = SurfaceBuffers(ctx, programs, model.jaw_vertices, model.jaw_faces,
-                                   _part_colours(teeth_mask(model, "jaw"), JAW_RGBA, TEETH_RGBA))
+        palate_teeth, jaw_teeth = teeth_mask(model, "palate"), teeth_mask(model, "jaw")
+        self._upper_teeth = self._lower_teeth = None
+        if self.spec.tongue_ghost:  # the palate view draws the palate whole and opaque
+            self._palate = SurfaceBuffers(ctx, programs, model.palate_vertices, model.palate_faces,
+                                          _part_colours(palate_teeth, PALATE_RGBA, TEETH_RGBA))
+        else:  # teeth opaque (with depth), tissue translucent: two meshes per part
+            self._palate, self._upper_teeth = _split_part(ctx, programs, model.palate_vertices,
+                                                          model.palate_faces, palate_teeth, PALATE_RGBA)
+            self._jaw, self._lower_teeth = _split_part(ctx, programs, model.jaw_vertices, model.jaw_faces,
+                                                       jaw_teeth, JAW_RGBA)
         self._section = MidsagittalSection.from_model(model) if self.spec.section else None
         if self._section is not None:
             tissue = np.where(self._section.mucosa[:, None], np.asarray(TONGUE_MUCOSA)[None],
@@ -556,8 +588,12 @@ class Renderer:
                 self._section_mesh.update(self._section.points(vertices))
                 self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
                                    shininess=8.0, section=False, cull="flat")
-            self._draw_surface(self._tongue, identity, alpha=1.0, rim=0.0, specular=0.28, shininess=22.0,
+            self._draw_surface(self._tongue, identity, alpha=1.0, rim=TONGUE_RIM, specular=0.28, shininess=22.0,
                                section=cut, cull=spec.tongue_cull)
+            for teeth, placement in ((self._upper_teeth, identity), (self._lower_teeth, jaw)):
+                if teeth is not None and (spec.show_jaw or teeth is self._upper_teeth):
+                    self._draw_surface(teeth, placement, alpha=1.0, rim=TEETH_RIM, specular=0.45,
+                                       shininess=48.0, section=False, cull=spec.teeth_cull)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)

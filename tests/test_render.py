@@ -159,7 +159,7 @@ def test_camera_is_fixed_by_the_model_not_the_frame(renderers, model):
     before = renderer.camera
     renderer.render(*rest_pose(model, jh=1.0, TB=1.0))
     assert renderer.camera is before
-    camera = fit_camera(framing_points(model, jaw=False), VIEW_SPECS["three-quarter"], SIZE[0] / SIZE[1])
+    camera = fit_camera(framing_points(model, jaw=True), VIEW_SPECS["three-quarter"], SIZE[0] / SIZE[1])
     assert np.allclose(camera.eye, before.eye)
 
 
