@@ -98,6 +98,10 @@ def disc(segments: int = 20) -> tuple[np.ndarray, np.ndarray]:
 
 MUCOSA_FRACTION = 0.07
 """Thickness of the section's surface layer (mucosa), as a fraction of the dorsum-to-floor distance."""
+SECTION_INNER_ROWS = (0.30, 0.60)
+"""Depths (fractions of the dorsum-to-floor distance) of the section's rows inside the muscle."""
+SECTION_ROW_SHADE = (1.12, 1.00, 1.16, 1.00, 0.82, 0.62)
+"""Brightness per section row, dorsum first (two rows at the mucosa's foot, one per colour)."""
 SECTION_SUBDIVISION = 4
 """Points per gridplane interval on the section's outline (a Catmull-Rom curve through the planes)."""
 
@@ -143,6 +147,8 @@ class MidsagittalSection:
         self.shade = shade.astype(np.float32)  # brightness factor per point (surface lighter)
         # per point: True on the thin surface layer along the dorsum (drawn in mucosa colour)
         self.mucosa = np.zeros(len(combination), bool) if mucosa is None else np.asarray(mucosa, bool)
+        self.row_length = len(combination)
+        """Points per row (the rows run root to tip, dorsum row first)."""
 
     @classmethod
     def from_model(cls, model) -> "MidsagittalSection | None":
@@ -193,17 +199,29 @@ class MidsagittalSection:
         top, bottom = spline @ np.vstack(tops), spline @ np.vstack(bottoms)
         # Four rows of points: the dorsum line, the foot of the mucosa layer (twice: once in each
         # colour, for a crisp boundary) and the floor line; two strips of triangles between them.
-        rim = (1.0 - MUCOSA_FRACTION) * top + MUCOSA_FRACTION * bottom
-        combination = np.vstack([top, rim, rim, bottom])
+        # Rows of points from the dorsum down: the dorsum line, the foot of the mucosa layer (twice:
+        # once in each colour, for a crisp boundary), rows inside the muscle and the floor line;
+        # strips of triangles between them (none between the two copies of the mucosa's foot).
+        depths = (0.0, MUCOSA_FRACTION, MUCOSA_FRACTION) + SECTION_INNER_ROWS + (1.0,)
+        combination = np.vstack([(1.0 - f) * top + f * bottom for f in depths])
         n = spline.shape[0]
         faces = []
-        for upper, lower in ((0, 1), (2, 3)):
-            a, b = upper * n, lower * n
+        for upper in range(len(depths) - 1):
+            if upper == 1:
+                continue
+            a, b = upper * n, (upper + 1) * n
             for k in range(n - 1):
                 faces += [(a + k, a + k + 1, b + k + 1), (a + k, b + k + 1, b + k)]
-        shade = np.concatenate([np.full(n, 1.10), np.full(n, 1.0), np.full(n, 1.12), np.full(n, 0.80)])
-        mucosa = np.concatenate([np.ones(2 * n, bool), np.zeros(2 * n, bool)])
-        return cls(combination, np.array(faces), shade, mucosa)
+        # Baked shading, like a drawing lit from above: the muscle darkens with depth below the
+        # dorsum and towards the root and the tip, so the flat cut reads as a rounded body.
+        row_shade = np.array(SECTION_ROW_SHADE)
+        along = np.linspace(0.0, 1.0, n)
+        column_shade = 0.78 + 0.22 * np.sqrt(np.sin(np.pi * along))
+        shade = (row_shade[:, None] * column_shade[None, :]).reshape(-1)
+        mucosa = np.repeat(np.arange(len(depths)) < 2, n)
+        section = cls(combination, np.array(faces), shade, mucosa)
+        section.row_length = n
+        return section
 
     def points(self, vertices: np.ndarray, y_mm: float = 0.05) -> np.ndarray:
         """Section points [shape=(n_points, 3)] mm for tongue ``vertices``, placed at ``y = y_mm``."""

@@ -53,6 +53,9 @@ JAW_RGBA = (0.90, 0.55, 0.58, 0.24)
 """The lower gums and floor of the mouth: pinker and darker than the palate."""
 MANDIBLE_SECTION = (0.90, 0.84, 0.74)
 """The cut face of the mandible (bone) in the sagittal view."""
+MANDIBLE_THICKNESS_MM = 5.0
+"""How far the mandible's cut face (the symphysis, from the incisors down to the floor of the
+mouth) reaches below the floor."""
 PALATE_SECTION = (0.90, 0.72, 0.68)
 TONGUE_RIM = 0.35
 """Rim light on the opaque tongue: a pale edge that lifts its outline off the background."""
@@ -447,11 +450,43 @@ class Renderer:
                             x_range=(float(gx[max(above[0] - 1, 0)]), float(gx.max())))
         if band is None:
             return []
+        bands = [(self._band_mesh(band, PALATE_SECTION), False)]
+        mandible = self._mandible_band()
+        if mandible is not None:
+            bands.append((self._band_mesh(mandible, MANDIBLE_SECTION), True))
+        return bands
+
+    def _band_mesh(self, band, colour) -> SurfaceBuffers:
         vertices, faces, depth = band
-        shade = 1.0 - 0.12 * depth[:, None]  # the mucosa side a little lighter than the bone side
-        rgba = np.concatenate([np.asarray(PALATE_SECTION)[None] * shade, np.ones((len(depth), 1))], axis=1)
-        return [(SurfaceBuffers(self.ctx, (self._surface, self._vertexlit), vertices, faces, rgba, fixed_normal=(0.0, -1.0, 0.0)),
-                 False)]
+        shade = 1.0 - 0.18 * depth[:, None]  # the mucosa side a little lighter than the bone side
+        rgba = np.concatenate([np.asarray(colour)[None] * shade, np.ones((len(depth), 1))], axis=1)
+        return SurfaceBuffers(self.ctx, (self._surface, self._vertexlit), vertices, faces, rgba,
+                              fixed_normal=(0.0, -1.0, 0.0))
+
+    def _mandible_band(self):
+        """The cut face of the mandible's front (the symphysis) below the lower incisors: the area
+        between the midline of the jaw's height field, from its front down to the floor of the mouth,
+        and a level :data:`MANDIBLE_THICKNESS_MM` below the floor (when the model has
+        ``jaw_grid_x/y/z``). Returns (vertices, faces, depth) like :func:`profile_band`."""
+        model = self.model
+        try:
+            gx, gy, gz = (np.asarray(getattr(model, f"jaw_grid_{axis}"), dtype=np.float64) for axis in "xyz")
+        except AttributeError:
+            return None
+        if gz.shape != (len(gx), len(gy)) or len(gx) < 2:
+            return None
+        profile = gz[:, int(np.argmin(np.abs(gy)))]
+        floor = np.nonzero(profile <= np.nanmin(profile) + 0.5)[0]
+        end = int(floor[0]) if len(floor) else len(gx) - 1
+        keep = np.arange(len(gx)) <= max(end, 1)
+        x, z = gx[keep], profile[keep]
+        base = float(np.nanmin(profile)) - MANDIBLE_THICKNESS_MM
+        n = len(x)
+        near = np.stack([x, np.full(n, 0.03), z], axis=1)
+        far = np.stack([x, np.full(n, 0.03), np.full(n, base)], axis=1)
+        faces = [(k, k + 1, n + k + 1) for k in range(n - 1)] + [(k, n + k + 1, n + k) for k in range(n - 1)]
+        depth = np.concatenate([np.zeros(n), np.ones(n)])
+        return np.vstack([near, far]), np.array(faces, dtype=np.int32), depth
 
     def _flipped_view_projection(self) -> np.ndarray:
         """The camera's view-projection with the picture upside down (rows read top first); the

@@ -380,8 +380,10 @@ def test_section_has_a_thin_mucosa_layer_along_the_dorsum(shipped):
     model, _ = shipped
     section = MidsagittalSection.from_model(model)
     points = section.points(model.rest_vertices)
-    n = len(points) // 4
-    top, rim_a, rim_b, bottom = (points[k * n:(k + 1) * n] for k in range(4))
+    n = section.row_length
+    n_rows = len(points) // n
+    assert n_rows * n == len(points) and n_rows >= 4
+    top, rim_a, rim_b, bottom = (points[k * n:(k + 1) * n] for k in (0, 1, 2, n_rows - 1))
     assert np.allclose(rim_a, rim_b)  # the layer's foot, once in each colour
     depth = np.linalg.norm(top - rim_a, axis=1)
     thickness = np.linalg.norm(top - bottom, axis=1)
@@ -389,4 +391,6 @@ def test_section_has_a_thin_mucosa_layer_along_the_dorsum(shipped):
     assert section.mucosa[:2 * n].all() and not section.mucosa[2 * n:].any()
     assert sum(TONGUE_MUCOSA) > sum(TONGUE_SECTION) + 0.2
     # both strips are drawn: faces reach every row
-    assert set(np.unique(section.faces) // n) == {0, 1, 2, 3}
+    assert set(np.unique(section.faces) // n) == set(range(n_rows))
+    # the muscle is shaded: darker at the floor than just below the mucosa
+    assert section.shade[(n_rows - 1) * n:].mean() < section.shade[2 * n:3 * n].mean() - 0.2
