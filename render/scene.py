@@ -41,7 +41,7 @@ DEFAULT_BACKGROUND = (0.11, 0.12, 0.15)
 
 # Colours (RGB 0..1) and opacities of the tissues.
 TONGUE_RGBA = (0.86, 0.42, 0.44, 1.0)
-TONGUE_SECTION = (0.66, 0.22, 0.26)
+TONGUE_SECTION = (0.74, 0.27, 0.30)
 """The cut muscle of the tongue (the sagittal view's section)."""
 TONGUE_MUCOSA = (0.88, 0.46, 0.47)
 """The tongue's surface layer, a thin lighter band along the dorsum of the section."""
@@ -106,8 +106,9 @@ class ViewSpec:
     """Faces culled on the opaque palate of the palate view (``None``: both sides drawn)."""
     ghost_cull: str | None = None
     """Faces culled on the translucent tongue of the palate view."""
-    teeth_cull: str | None = None
-    """Faces culled on the opaque teeth (``None``: both sides drawn, as where the cut opens them)."""
+    teeth_cull: str | None = "none"
+    """Faces culled on the opaque teeth: their meshes are open and not wound alike, so both sides
+    are drawn, lit per vertex (see :meth:`Renderer._draw_surface`)."""
 
 
 VIEW_SPECS: dict[str, ViewSpec] = {
@@ -532,8 +533,10 @@ class Renderer:
 
     def _draw_surface(self, mesh: SurfaceBuffers, model_matrix: np.ndarray, *, alpha: float, rim: float,
                       specular: float, shininess: float, section: bool, cull: str | None = None) -> None:
-        """Draw ``mesh`` with the faces ``cull`` names culled (``None``: both sides drawn; ``"flat"``:
-        both sides of a flat mesh whose fixed normal faces the camera).
+        """Draw ``mesh`` with the faces ``cull`` names culled (``None``: both sides drawn, lit per
+        pixel; ``"none"``: both sides drawn, lit per vertex on the side facing the camera, for thin
+        open meshes such as the teeth; ``"flat"``: both sides of a flat mesh whose fixed normal
+        faces the camera).
 
         One side only is lit per vertex (``vertexlit`` shaders: on llvmpipe every pixel's shading
         is software, and per-pixel lighting made the fill cost most of a frame); both sides need
@@ -544,10 +547,10 @@ class Renderer:
             ctx.disable(mgl.CULL_FACE)
         else:
             prog = self._vertexlit
-            if cull != "flat":
+            if cull not in ("flat", "none"):
                 ctx.enable(mgl.CULL_FACE)
                 ctx.cull_face = cull
-            prog["u_facing"].value = -1.0 if cull == "front" else 1.0
+            prog["u_facing"].value = {"front": -1.0, "none": 0.0}.get(cull, 1.0)
         prog["u_model"].write(_matrix_bytes(model_matrix))
         prog["u_alpha"].value = alpha
         prog["u_rim"].value = rim
@@ -555,7 +558,7 @@ class Renderer:
         prog["u_shininess"].value = shininess
         prog["u_section"].value = section
         mesh.render(prog)
-        if cull not in (None, "flat"):
+        if cull not in (None, "flat", "none"):
             ctx.disable(mgl.CULL_FACE)
 
     def _draw_translucent(self, mesh: SurfaceBuffers, model_matrix: np.ndarray, *, rim: float = 0.6,

@@ -32,15 +32,18 @@ void main() {
         normal = -normal;
     }
     float up = 0.5 + 0.5 * normal.z;
-    vec3 ambient = mix(vec3(0.30, 0.28, 0.30), vec3(0.42, 0.42, 0.46), up);
+    vec3 ambient = mix(vec3(0.24, 0.22, 0.25), vec3(0.36, 0.36, 0.40), up);
+    // warm key from above and in front, cool fill from below on the other side
     float key = max(dot(normal, u_key_direction), 0.0);
     float fill = max(dot(normal, u_fill_direction), 0.0);
     vec3 half_vector = normalize(u_key_direction + view);
     float highlight = pow(max(dot(normal, half_vector), 0.0), u_shininess) * step(0.0, key);
     float facing = abs(dot(normal, view));
     float rim = (1.0 - facing) * (1.0 - facing);
-    vec3 colour = v_colour.rgb * (ambient + 0.75 * key + 0.25 * fill) + u_specular * highlight * vec3(1.0);
-    colour += u_rim * rim * 0.35 * u_rim_colour;
+    vec3 light = ambient + vec3(0.84, 0.78, 0.70) * key + vec3(0.22, 0.26, 0.34) * fill;
+    vec3 colour = v_colour.rgb * light + u_specular * highlight * vec3(1.0, 0.97, 0.92);
+    // rim light: a pale edge along the silhouette, stronger where the key light grazes from above
+    colour += u_rim * rim * (0.30 + 0.25 * up) * u_rim_colour;
     float base_alpha = u_alpha * v_colour.a;
     float alpha = clamp(base_alpha + u_rim * rim * (1.0 - base_alpha), 0.0, 1.0);
     f_colour = vec4(colour, alpha);

@@ -16,7 +16,8 @@ uniform float u_specular;       // specular strength
 uniform float u_shininess;
 uniform vec3 u_section_colour;  // colour of the cut surface (back faces)
 uniform bool u_section;         // the drawn (back) faces show the section colour
-uniform float u_facing;         // +1: front faces are drawn, -1: back faces (normals turned round)
+uniform float u_facing;         // +1: front faces are drawn, -1: back faces (normals turned round),
+                                // 0: both (normals turned to the camera per vertex)
 
 in vec3 in_position;
 in vec3 in_normal;
@@ -36,17 +37,21 @@ void main() {
         v_colour = vec4(u_section_colour * depth_shade, 1.0);
         return;
     }
-    normal *= u_facing;
+    // u_facing 0: both sides drawn, each vertex lit on the side that faces the camera
+    normal *= u_facing != 0.0 ? u_facing : (dot(normal, view) >= 0.0 ? 1.0 : -1.0);
     float up = 0.5 + 0.5 * normal.z;
-    vec3 ambient = mix(vec3(0.30, 0.28, 0.30), vec3(0.42, 0.42, 0.46), up);
+    vec3 ambient = mix(vec3(0.24, 0.22, 0.25), vec3(0.36, 0.36, 0.40), up);
+    // warm key from above and in front, cool fill from below on the other side
     float key = max(dot(normal, u_key_direction), 0.0);
     float fill = max(dot(normal, u_fill_direction), 0.0);
     vec3 half_vector = normalize(u_key_direction + view);
     float highlight = pow(max(dot(normal, half_vector), 0.0), u_shininess) * step(0.0, key);
     float facing = abs(dot(normal, view));
     float rim = (1.0 - facing) * (1.0 - facing);
-    vec3 colour = in_colour.rgb * (ambient + 0.75 * key + 0.25 * fill) + u_specular * highlight * vec3(1.0);
-    colour += u_rim * rim * 0.35 * u_rim_colour;
+    vec3 light = ambient + vec3(0.84, 0.78, 0.70) * key + vec3(0.22, 0.26, 0.34) * fill;
+    vec3 colour = in_colour.rgb * light + u_specular * highlight * vec3(1.0, 0.97, 0.92);
+    // rim light: a pale edge along the silhouette, stronger where the key light grazes from above
+    colour += u_rim * rim * (0.30 + 0.25 * up) * u_rim_colour;
     float base_alpha = u_alpha * in_colour.a;
     float alpha = clamp(base_alpha + u_rim * rim * (1.0 - base_alpha), 0.0, 1.0);
     v_colour = vec4(colour, alpha);
