@@ -175,11 +175,20 @@ def fit_camera(points: np.ndarray, spec: ViewSpec, aspect: float, margin: float 
     centre_screen = np.array([(a_r.min() + a_r.max()) / 2, (a_u.min() + a_u.max()) / 2])
     depth_mid = (p @ toward_eye).mean()
     centre = centre_screen[0] * right + centre_screen[1] * up + depth_mid * toward_eye
-    rel = p - centre
-    r, u, d = rel @ right, rel @ up, rel @ toward_eye  # d > 0: towards the camera
     tan_y = np.tan(np.radians(spec.fov_y_deg) / 2) * (1 - 2 * margin)
     tan_x = tan_y * aspect
-    distance = float(np.max(np.maximum(d + np.abs(r) / tan_x, d + np.abs(u) / tan_y)))
+    for _ in range(4):
+        # Back off until every point is inside, then re-centre the points' extent as the
+        # perspective picture shows it (near parts look bigger): a few rounds settle it.
+        rel = p - centre
+        r, u, d = rel @ right, rel @ up, rel @ toward_eye  # d > 0: towards the camera
+        distance = float(np.max(np.maximum(d + np.abs(r) / tan_x, d + np.abs(u) / tan_y)))
+        depth = distance - d
+        sx, sy = r / (depth * tan_x), u / (depth * tan_y)  # -1..1 inside the fitted picture
+        offset = np.array([sx.max() + sx.min(), sy.max() + sy.min()]) / 2
+        if np.abs(offset).max() < 1e-3:
+            break
+        centre = centre + offset[0] * tan_x * distance * right + offset[1] * tan_y * distance * up
     eye = centre + distance * toward_eye
     depth = (p - eye) @ forward  # distance of each point in front of the eye
     near = max(1.0, float(depth.min()) * 0.5)

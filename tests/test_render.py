@@ -394,3 +394,60 @@ def test_section_has_a_thin_mucosa_layer_along_the_dorsum(shipped):
     assert set(np.unique(section.faces) // n) == set(range(n_rows))
     # the muscle is shaded: darker at the floor than just below the mucosa
     assert section.shade[(n_rows - 1) * n:].mean() < section.shade[2 * n:3 * n].mean() - 0.2
+
+
+def ndc_of(renderer, points):
+    """Normalised device coordinates [shape=(n, 2)] (-1..1 inside the picture) of world points."""
+    h = np.c_[points, np.ones(len(points))] @ renderer.camera.view_projection().T
+    return h[:, :2] / h[:, 3:]
+
+
+def test_camera_frames_tongue_palate_and_lower_teeth_over_the_whole_motion_range(shipped):
+    model, deform = shipped
+    lower_teeth = np.asarray(model.jaw_vertices)[teeth_mask(model, "jaw")]
+    R, t = model.jaw_transform(np.array([0.0, 1.0]))
+    corners = np.array([[jh, *signs] for jh in (0.0, 1.0) for signs in np.ndindex(2, 2, 2, 2, 2)], float)
+    corners[:, 1:] = corners[:, 1:] * 1.4 - 0.7  # every parameter at +-0.7 together
+    for view in ("sagittal", "three-quarter"):
+        with Renderer(model, size=(160, 120), view=view, msaa=0) as renderer:
+            points = [np.asarray(model.palate_vertices), *(lower_teeth @ r.T + tr for r, tr in zip(R, t)),
+                      deform(model, corners).vertices.reshape(-1, 3)]
+            points = np.vstack(points)
+            if view == "sagittal":
+                points = points[points[:, 1] >= 0]  # the near half is cut away
+            ndc = ndc_of(renderer, points)
+        assert np.abs(ndc).max() <= 1.0, view  # nothing of the mouth leaves the picture...
+        span = ndc.max(axis=0) - ndc.min(axis=0)
+        assert span.max() > 1.72, (view, span)  # ...and it fills the picture...
+        off_centre = np.abs(ndc.max(axis=0) + ndc.min(axis=0)) / 2
+        assert off_centre.max() < 0.03, (view, off_centre)  # ...evenly, no side left empty
+
+
+def ivory_mask(image):
+    """Pixels in tooth colours: bright, warm, little saturation (not the pink of tissue)."""
+    rgb = image.astype(int)
+    return ((rgb[..., 0] > 170) & (rgb[..., 1] > 0.85 * rgb[..., 0]) & (rgb[..., 2] > 0.70 * rgb[..., 0])
+            & (rgb[..., 2] < rgb[..., 0]))
+
+
+def test_teeth_read_ivory_apart_from_the_pink_gums_and_palate(shipped):
+    model, _ = shipped
+    for view in ("sagittal", "three-quarter"):
+        with Renderer(model, size=(160, 120), view=view, msaa=0) as renderer:
+            image = renderer.render(*shipped_pose(shipped))
+            assert renderer._upper_teeth is not None and renderer._lower_teeth is not None
+        assert ivory_mask(image).mean() > 0.03, (view, ivory_mask(image).mean())
+    # the teeth are opaque: the tongue behind them does not tint them
+    from render.scene import JAW_RGBA, PALATE_RGBA, TEETH_RGBA
+    assert TEETH_RGBA[3] == 1.0 and PALATE_RGBA[3] < 0.5 and JAW_RGBA[3] < 0.5
+
+
+def test_sagittal_view_cuts_the_mandible_and_the_cut_follows_the_jaw(shipped):
+    model, _ = shipped
+    with Renderer(model, size=(160, 120), view="sagittal", msaa=0) as renderer:
+        assert [follows for _, follows in renderer._bands] == [False, True]  # palate, then mandible
+        closed = renderer.render(*shipped_pose(shipped))
+        opened = renderer.render(*shipped_pose(shipped, (1, 0, 0, 0, 0, 0)))
+    bone = lambda image: ivory_mask(image) | (np.abs(image.astype(int) - [200, 186, 160]).sum(axis=2) < 60)
+    rows_closed, rows_open = np.nonzero(bone(closed))[0], np.nonzero(bone(opened))[0]
+    assert rows_open.max() > rows_closed.max() + 3  # the open jaw's cut face reaches lower
