@@ -278,11 +278,16 @@ def _split_part(ctx, programs, vertices, faces, teeth: np.ndarray, tissue_rgba):
     """(tissue mesh, teeth mesh or ``None``) of one part: a face belongs to the teeth when all its
     corners are teeth vertices (the teeth are separate components, so none is mixed)."""
     faces = np.asarray(faces, dtype=np.int64)
+    vertices = np.asarray(vertices, dtype=np.float32)
     on_teeth = teeth[faces].all(axis=1)
     colours = _part_colours(teeth, tissue_rgba, TEETH_RGBA)
-    tissue = SurfaceBuffers(ctx, programs, vertices, faces[~on_teeth], colours)
-    teeth_mesh = SurfaceBuffers(ctx, programs, vertices, faces[on_teeth], colours) if on_teeth.any() else None
-    return tissue, teeth_mesh
+
+    def mesh(subset: np.ndarray):
+        # only the vertices these faces use: on llvmpipe every vertex in a buffer is shaded
+        used, local = np.unique(subset, return_inverse=True)
+        return SurfaceBuffers(ctx, programs, vertices[used], local.reshape(subset.shape), colours[used])
+
+    return mesh(faces[~on_teeth]), (mesh(faces[on_teeth]) if on_teeth.any() else None)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -635,12 +640,13 @@ class Renderer:
                 self._section_mesh.update(self._section.points(vertices))
                 self._draw_surface(self._section_mesh, identity, alpha=1.0, rim=0.0, specular=0.0,
                                    shininess=8.0, section=False, cull="flat")
-            self._draw_surface(self._tongue, identity, alpha=1.0, rim=TONGUE_RIM, specular=0.28, shininess=22.0,
-                               section=cut, cull=spec.tongue_cull)
+            # the teeth before the tongue: in front of it, they spare shading the tongue behind them
             for teeth, placement in ((self._upper_teeth, identity), (self._lower_teeth, jaw)):
                 if teeth is not None and (spec.show_jaw or teeth is self._upper_teeth):
                     self._draw_surface(teeth, placement, alpha=1.0, rim=TEETH_RIM, specular=0.45,
                                        shininess=48.0, section=False, cull=spec.teeth_cull)
+            self._draw_surface(self._tongue, identity, alpha=1.0, rim=TONGUE_RIM, specular=0.28, shininess=22.0,
+                               section=cut, cull=spec.tongue_cull)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
