@@ -559,6 +559,10 @@ class Renderer:
         if cull is None:
             prog = self._surface
             ctx.disable(mgl.CULL_FACE)
+        elif cull in ("front-per-pixel", "back-per-pixel"):  # one side, lit per pixel
+            prog = self._surface
+            ctx.enable(mgl.CULL_FACE)
+            ctx.cull_face = cull.split("-")[0]
         else:
             prog = self._vertexlit
             if cull not in ("flat", "none"):
@@ -572,7 +576,7 @@ class Renderer:
         prog["u_shininess"].value = shininess
         prog["u_section"].value = section
         mesh.render(prog)
-        if cull not in (None, "flat", "none"):
+        if cull is not None:
             ctx.disable(mgl.CULL_FACE)
 
     def _draw_translucent(self, mesh: SurfaceBuffers, model_matrix: np.ndarray, *, rim: float = 0.6,
@@ -645,8 +649,12 @@ class Renderer:
                 if teeth is not None and (spec.show_jaw or teeth is self._upper_teeth):
                     self._draw_surface(teeth, placement, alpha=1.0, rim=TEETH_RIM, specular=0.45,
                                        shininess=48.0, section=False, cull=spec.teeth_cull)
-            self._draw_surface(self._tongue, identity, alpha=1.0, rim=TONGUE_RIM, specular=0.28, shininess=22.0,
-                               section=cut, cull=spec.tongue_cull)
+            # Both sides lit per pixel are drawn as two passes, the outside first: the depth test
+            # then rejects the inside behind it before shading (one pass shades both in any order).
+            for tongue_cull in (("back-per-pixel", "front-per-pixel") if spec.tongue_cull is None
+                                else (spec.tongue_cull,)):
+                self._draw_surface(self._tongue, identity, alpha=1.0, rim=TONGUE_RIM, specular=0.28,
+                                   shininess=22.0, section=cut, cull=tongue_cull)
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
             self._set_depth_write(False)
