@@ -108,13 +108,14 @@ class ViewSpec:
     """Faces culled on the translucent tongue of the palate view."""
     teeth_cull: str | None = "none"
     """Faces culled on the opaque teeth: their meshes are open and not wound alike, so both sides
-    are drawn, lit per vertex (see :meth:`Renderer._draw_surface`)."""
+    are drawn, lit per vertex (see :meth:`Renderer._draw_surface`); through the sagittal cut the
+    front faces alone show the same picture."""
 
 
 VIEW_SPECS: dict[str, ViewSpec] = {
     "sagittal": ViewSpec(toward_eye=(0.0, -1.0, 0.0), up=(0.0, 0.0, 1.0), fov_y_deg=16.0,
                          clip_plane=(0.0, 1.0, 0.0, 0.0), section=True, translucent_cull=("back",),
-                         tongue_cull="front"),
+                         tongue_cull="front", teeth_cull="back"),
     "three-quarter": ViewSpec(toward_eye=(-0.50, -1.00, 0.80), up=(0.0, 0.0, 1.0), fov_y_deg=24.0,
                               clip_plane=None, translucent_cull=("front",)),
     "palate": ViewSpec(toward_eye=(0.0, 0.0, -1.0), up=(-1.0, 0.0, 0.0), fov_y_deg=20.0,
