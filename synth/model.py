@@ -200,7 +200,13 @@ def load_model(path=None) -> TongueModel:
         meta = json.loads(str(loaded.pop("metadata")))
     except json.JSONDecodeError as exc:
         _fail(path, f"metadata is not JSON ({exc.msg})")
-    return model_from_arrays(loaded, meta, source=path)
+    if not isinstance(meta, dict):
+        _fail(path, "metadata is not a JSON object")
+    try:
+        return model_from_arrays(loaded, meta, source=path)
+    except (TypeError, KeyError, AttributeError, IndexError, ValueError) as exc:
+        # a field of the wrong kind (an object where a number or list belongs...) that no check names
+        _fail(path, f"malformed metadata or arrays ({type(exc).__name__}: {exc})")
 
 
 def model_from_arrays(loaded: dict, meta: dict, source="(arrays)") -> TongueModel:
@@ -266,6 +272,14 @@ def model_from_arrays(loaded: dict, meta: dict, source="(arrays)") -> TongueMode
         _fail(path, "EMA coils T1 T2 T3 J missing")
     if "jaw" not in meta:
         _fail(path, "jaw hinge missing")
+    jaw = meta["jaw"]
+    try:  # read when the jaw moves (jaw_transform): check it now, while the file can still be named
+        ok = (isinstance(jaw, dict) and np.asarray(jaw["hinge"], float).shape == (3,)
+              and np.asarray(jaw["glide_mm"], float).shape == (3,) and np.isfinite(float(jaw["open_angle_rad"])))
+    except (KeyError, TypeError, ValueError):
+        ok = False
+    if not ok:
+        _fail(path, "jaw: expected an object with hinge [3] mm, glide_mm [3] mm and open_angle_rad")
     return TongueModel(**arrays, ema_coils=coils, parameter_table=table, metadata=meta, source=str(path))
 
 

@@ -467,3 +467,30 @@ def test_json_type_names_in_messages_are_json_words(tmp_path):
     result = run_cli("convert", str(path), "-o", str(tmp_path / "w.pho"))
     assert result.returncode == 2
     assert "'words': expected a list, found an object" in result.stderr
+
+
+# --------------------------------------------------------------------------------------------------
+# Lab model files with malformed metadata
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda meta: [], "metadata is not a JSON object"),
+    (lambda meta: {**meta, "ema_coils": 5}, "malformed metadata or arrays"),
+    (lambda meta: {**meta, "jaw": 5}, "jaw: expected an object with hinge"),
+])
+def test_model_file_with_malformed_metadata_is_bad_input(tmp_path, change, message):
+    """`intraoral epg ta --model lab.npz` with metadata [] or a number for ema_coils or jaw gave
+    'internal error: AttributeError / TypeError' (exit 1)."""
+    import json
+
+    from synth.model import DEFAULT_MODEL_PATH
+
+    with np.load(DEFAULT_MODEL_PATH, allow_pickle=False) as archive:
+        arrays = {k: archive[k] for k in archive.files}
+    arrays["metadata"] = np.array(json.dumps(change(json.loads(str(arrays["metadata"])))))
+    path, out = tmp_path / "lab.npz", tmp_path / "e.json"
+    np.savez(path, **arrays)
+    result = run_cli("epg", "ta", "--model", str(path), "-o", str(out))
+    assert result.returncode == 2, result.stderr
+    assert f"{path}: not a usable tongue model file: {message}" in result.stderr
+    assert not out.exists()
