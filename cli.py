@@ -800,10 +800,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warnings_as_one_line(*, quiet: bool, debug: bool) -> None:
+    """Python warnings (trajectory clamping, espeak phonemes...) as ``intraoral: warning: ...`` lines,
+    like every other message, instead of Python's two-line form with a source path; none with
+    ``--quiet``; Python's own form with ``--debug``."""
+    import warnings
+
+    if debug:
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if not quiet:
+            print(f"intraoral: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     debug = getattr(args, "debug", False)
+    _show_warnings_as_one_line(quiet=getattr(args, "quiet", False), debug=debug)
     if not hasattr(args, "run"):
         parser.print_help(sys.stderr)
         return 2

@@ -6,6 +6,7 @@ Each test names the command that showed the bug; each fails on the code before i
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -494,3 +495,25 @@ def test_model_file_with_malformed_metadata_is_bad_input(tmp_path, change, messa
     assert result.returncode == 2, result.stderr
     assert f"{path}: not a usable tongue model file: {message}" in result.stderr
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# Warnings
+
+
+def test_clamp_warnings_of_synth_and_epg_are_one_line_each_and_quiet_silences_them(tmp_path):
+    """`intraoral synth/epg TEXT --rules DIR` with overshooting targets printed Python's two-line
+    warnings ('.../synth/pipeline.py:121: TrajectoryClampWarning: ...' plus a source line), even
+    with --quiet."""
+    folder = _rules_copy(tmp_path)
+    targets = folder / "targets.rules"
+    targets.write_text(re.sub(r"resist [0-9.]+", "resist 1", targets.read_text(encoding="utf-8")), encoding="utf-8")
+    out = tmp_path / "e.json"
+    result = run_cli("epg", "tack", "--rules", str(folder), "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    lines = result.stderr.strip().splitlines()
+    warnings_ = [ln for ln in lines if "clamped to [-1, 1]" in ln]
+    assert warnings_ and all(ln.startswith("intraoral: warning: ") for ln in warnings_)
+    assert "pipeline.py" not in result.stderr and "Warning:" not in result.stderr
+    quiet = run_cli("epg", "tack", "--rules", str(folder), "-o", str(out), "--quiet")
+    assert quiet.returncode == 0 and quiet.stderr == ""
