@@ -517,3 +517,25 @@ def test_clamp_warnings_of_synth_and_epg_are_one_line_each_and_quiet_silences_th
     assert "pipeline.py" not in result.stderr and "Warning:" not in result.stderr
     quiet = run_cli("epg", "tack", "--rules", str(folder), "-o", str(out), "--quiet")
     assert quiet.returncode == 0 and quiet.stderr == ""
+
+
+# --------------------------------------------------------------------------------------------------
+# README
+
+
+def test_readme_python_api_example_runs_as_written(tmp_path, monkeypatch):
+    """The README's 'Python API' block, run as a user would copy it (only the video size shrunk)."""
+    from synth.audio import formant_voice, write_audio
+    from synth.formats import write_timeline
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Python API", 1)[1]
+    code = section.split("```python", 1)[1].split("```", 1)[0]
+    timeline = build_timeline(analyse("hej då"))
+    write_timeline(timeline, tmp_path / "their.TextGrid")
+    write_audio(tmp_path / "their.wav", formant_voice(timeline), 22050)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code.replace('"640x480"', '"64x48"'), "README.md", "exec"), {})
+    assert (tmp_path / "sju.mp4").stat().st_size > 0 and (tmp_path / "theirs.mp4").stat().st_size > 0
