@@ -202,17 +202,11 @@ def timeline_from_args(args):
 
 
 def trajectories_with_warnings(timeline):
-    """Build trajectories, printing each clamping warning as one line on stderr."""
-    import warnings
-
+    """Build trajectories; each clamping warning is printed as one line on stderr (unless ``--quiet``)
+    by the warning hook of :func:`main`."""
     from synth.trajectory import build_trajectories
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        traj = build_trajectories(timeline)
-    for w in caught:
-        print(f"intraoral: warning: {w.message}", file=sys.stderr)
-    return traj
+    return build_trajectories(timeline)
 
 
 def run_timeline(args) -> int:
@@ -814,6 +808,9 @@ def _show_warnings_as_one_line(*, quiet: bool, debug: bool) -> None:
             print(f"intraoral: warning: {message}", file=sys.stderr)
 
     warnings.showwarning = show
+    from synth.trajectory import TrajectoryClampWarning
+
+    warnings.simplefilter("always", TrajectoryClampWarning)  # every clamp is its own line (its own rule)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -517,6 +517,11 @@ def test_clamp_warnings_of_synth_and_epg_are_one_line_each_and_quiet_silences_th
     assert "pipeline.py" not in result.stderr and "Warning:" not in result.stderr
     quiet = run_cli("epg", "tack", "--rules", str(folder), "-o", str(out), "--quiet")
     assert quiet.returncode == 0 and quiet.stderr == ""
+    csv_out = tmp_path / "t.csv"
+    loud = run_cli("trajectories", "tack", "--rules", str(folder), "-o", str(csv_out))
+    assert loud.returncode == 0 and loud.stderr.count("intraoral: warning: ") == len(warnings_)
+    quiet = run_cli("trajectories", "tack", "--rules", str(folder), "-o", str(csv_out), "--quiet")
+    assert quiet.returncode == 0 and quiet.stderr == ""  # trajectories printed its clamps even with --quiet
 
 
 # --------------------------------------------------------------------------------------------------
