@@ -266,6 +266,8 @@ def run_plot(args) -> int:
     if args.trajectories is not None:
         if args.text is not None or args.text_file is not None:
             raise IntraoralError("give either TEXT or --trajectories FILE, not both")
+        if args.rate != 1.0:  # it would silently do nothing
+            raise IntraoralError("--rate applies to TEXT; with --trajectories FILE the times are the file's own")
         from synth.formats import read_timeline, read_trajectories
 
         traj = read_trajectories(args.trajectories)
@@ -396,6 +398,8 @@ def run_epg(args) -> int:
     text = read_text_argument(args)
     if (text is None) == (args.trajectories is None):
         raise IntraoralError("give either TEXT (or --text-file) or --trajectories FILE")
+    if args.trajectories is not None and args.rate != 1.0:  # it would silently do nothing
+        raise IntraoralError("--rate applies to TEXT; with --trajectories FILE the times are the file's own")
     model = load_model(args.model)
     if args.trajectories is not None:
         from synth.formats import read_trajectories

@@ -329,6 +329,17 @@ def test_rate_and_voice_with_a_timing_file_are_refused(tmp_path, command, extra)
     assert not out.exists()
 
 
+@pytest.mark.parametrize("command, out", [("epg", "e.json"), ("plot", "p.png")])
+def test_rate_with_a_trajectory_file_is_refused(tmp_path, command, out):
+    """`intraoral epg --trajectories t.csv --rate 2` ignored --rate without a word."""
+    times, values = _tracks_200_hz(0.2)
+    source = tmp_path / "t.csv"
+    _write_csv(source, times, values)
+    result = run_cli(command, "--trajectories", str(source), "--rate", "2", "-o", str(tmp_path / out))
+    assert result.returncode == 2 and "--rate applies to TEXT" in result.stderr
+    assert not (tmp_path / out).exists()
+
+
 # --------------------------------------------------------------------------------------------------
 # The same text gives the same message everywhere
 
