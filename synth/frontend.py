@@ -32,7 +32,7 @@ from synth import phoneset
 from synth.errors import IntraoralError
 from synth.espeak_phonemes import phonemize_words
 from synth.normalise import normalise
-from synth.syllabify import (destress, enforce_quantity, final_stress_endings, flatten, format_word, from_espeak, inflection_rules,
+from synth.syllabify import (destress, enforce_quantity, final_stress_endings, stress_endings, flatten, format_word, from_espeak, inflection_rules,
                               repair_rules, retroflex_fusion, stresses_primary, syllabify,
                               without_final_a)
 from synth.types import Syllable, Utterance, Word
@@ -141,6 +141,9 @@ def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 continue
             if rule.after == "E" and not base.endswith(("er", "el")):
                 continue
+            if rule.after == "W" and (not last_letter_vowel or len(syllables) != 1
+                                      or not is_long_vowel_final(syllables[-1])):
+                continue
             phones, stresses = flatten(syllables)
             if rule.after == "T":
                 shorten = repair_rules()["shorten"]
@@ -160,6 +163,12 @@ def _inflected(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
     return None
 
 
+def is_long_vowel_final(syllable: Syllable) -> bool:
+    """True when the syllable ends in a long vowel (sjö, sko)."""
+    last = syllable.phones[-1]
+    return phoneset.is_vowel(last) and phoneset.is_long(last)
+
+
 def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
     """An unknown word made of two known parts, ``first + second`` or ``first + s + second``
     (linking s: tidningsbud), spoken as a Swedish compound: the first part keeps its primary stress
@@ -173,10 +182,22 @@ def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
     """
     if word.endswith(final_stress_endings()):
         return None  # a loanword ending (lek+tio+n is lektion, not a compound)
-    n = len(word)
-    for cut in range(n - MIN_COMPOUND_PART, MIN_COMPOUND_PART - 1, -1):
-        head_syllables = _head_part(word[:cut], lex)
-        if head_syllables is None:
+    for cut, head_syllables, link, rest in _head_splits(word, lex, len(word) - MIN_COMPOUND_PART):
+        if len(rest) < MIN_COMPOUND_PART or not _plausible_joint(word[:cut] + link, rest):
+            continue
+        second = _known(rest, lex)
+        if second is None or (rest not in lex and rest[0] in _VOWEL_LETTERS):
+            continue
+        return _join_compound(head_syllables, link, second[0])
+    return None
+
+
+def _head_splits(word: str, lex, last_cut: int):
+    """Candidate splits of ``word`` behind a known first part, longest first part first: yields
+    ``(cut, head syllables, link, rest)`` with the linking ``s`` tried after no link."""
+    for cut in range(last_cut, MIN_COMPOUND_PART - 1, -1):
+        head = _head_part(word[:cut], lex)
+        if head is None:
             continue
         for link in ("", "s"):
             rest = word[cut:]
@@ -184,13 +205,7 @@ def _compound(word: str, lex: dict) -> tuple[list[Syllable], int] | None:
                 if not rest.startswith(link):
                     continue
                 rest = rest[len(link):]
-            if len(rest) < MIN_COMPOUND_PART or not _plausible_joint(word[:cut] + link, rest):
-                continue
-            second = _known(rest, lex)
-            if second is None or (rest not in lex and rest[0] in _VOWEL_LETTERS):
-                continue
-            return _join_compound(head_syllables, link, second[0])
-    return None
+            yield cut, head, link, rest
 
 
 NOT_A_LAST_PART = ("tio",)
@@ -203,14 +218,11 @@ UNSTRESSED_PREFIXES = ("för",)
 def _plausible_joint(first: str, rest: str) -> bool:
     """False for splits that are not compounds: a second part in :data:`NOT_A_LAST_PART`; a 3-letter
     second part with e as its vowel (fin+ger) or made of a consonant + a supine or definite ending
-    (bli+vit, -en, -et); the same consonant letter on both sides of the joint after a single one
-    (kom+mun is kommun)."""
+    (bli+vit, -en, -et). (The same consonant on both sides of the joint is allowed: sol+ljus, though
+    kom+mun would then be a compound; kommun is in the lexicon.)"""
     if rest in NOT_A_LAST_PART:
         return False
     if len(rest) == 3 and (rest[1] == "e" or rest[1:] in ("it", "et", "en", "ig")):
-        return False
-    if (len(first) >= 2 and first[-1] == rest[0] and first[-1] not in _VOWEL_LETTERS
-            and first[-2] in _VOWEL_LETTERS):
         return False
     return True
 
@@ -260,8 +272,8 @@ INITIAL_LETTER_PAIRS = frozenset(
 vowel after its first letter or with one of these: sju+kdom is not a split)."""
 
 MIN_UNKNOWN_PART = 4
-"""Fewest letters of the part espeak-ng must pronounce when only one part of a compound is known
-(one fewer after a first part of two or more syllables: sommar+lov)."""
+"""Fewest letters of the part espeak-ng must pronounce when only the second part of a compound is
+known (klass+rum); after a known first part, one fewer (mat+sal)."""
 
 
 @dataclass(frozen=True)
@@ -274,32 +286,36 @@ class HalfKnownSplit:
     unknown: str
 
 
+def _only_an_ending(part: str) -> bool:
+    """True when ``part`` is consonant letters + an inflectional or unstressed ending (g+rar... : fin+grar
+    is fingrar, ord+nar is ordnar): not a word of its own."""
+    k = 0
+    while k < len(part) and part[k] not in _VOWEL_LETTERS:
+        k += 1
+    tail = part[k:]
+    endings = {rule.ending for rule in inflection_rules()} | set(stress_endings()["short-suffixes"])
+    return tail in endings
+
+
 def _half_known_split(word: str, lex: dict) -> HalfKnownSplit | None:
     """A split of an unknown word into a known part (:func:`_head_part` first, or a lexicon or
     inflected word second) and a part of 4+ letters for espeak-ng: sko(la)+väska, bok+handel,
-    bord+s+lampa; klass+rum. The longest known first part wins; a known second part is tried only
+    bord+s+lampa; klass+rum; after a known first part the espeak-ng part may have 3 letters (mat+sal,
+    sommar+lov) if :func:`_plausible_joint` allows it. The longest known first part wins; a known second part is tried only
     when no first part is known. The espeak-ng part must begin (after the first part) with a
     consonant letter and not with a suffix of :data:`NOT_A_SECOND_PART`; words ending as loanwords
     (``rules/stress.txt``) are not split."""
     if word.endswith(final_stress_endings()):
         return None
     n = len(word)
-    for cut in range(n - MIN_UNKNOWN_PART + 1, MIN_COMPOUND_PART - 1, -1):
-        head = _head_part(word[:cut], lex)
-        if head is None:
+    for cut, head, link, rest in _head_splits(word, lex, n - MIN_UNKNOWN_PART + 1):
+        shortest = MIN_UNKNOWN_PART - 1
+        if (len(rest) < shortest or rest[0] in _VOWEL_LETTERS or not _plausible_joint(word[:cut] + link, rest)
+                or _only_an_ending(rest)
+                or (rest[1] not in _VOWEL_LETTERS and rest[:2] not in INITIAL_LETTER_PAIRS)
+                or rest.startswith(NOT_A_SECOND_PART) or (rest.startswith("s") and rest[1:].startswith(NOT_A_SECOND_PART))):
             continue
-        for link in ("", "s"):
-            rest = word[cut:]
-            if link:
-                if not rest.startswith(link):
-                    continue
-                rest = rest[1:]
-            shortest = MIN_UNKNOWN_PART - 1 if len(head) >= 2 else MIN_UNKNOWN_PART
-            if (len(rest) < shortest or rest[0] in _VOWEL_LETTERS
-                    or (rest[1] not in _VOWEL_LETTERS and rest[:2] not in INITIAL_LETTER_PAIRS)
-                    or rest.startswith(NOT_A_SECOND_PART) or (rest.startswith("s") and rest[1:].startswith(NOT_A_SECOND_PART))):
-                continue
-            return HalfKnownSplit(tuple(head), True, link, rest)
+        return HalfKnownSplit(tuple(head), True, link, rest)
     for cut in range(MIN_UNKNOWN_PART, n - MIN_COMPOUND_PART + 1):
         first, rest = word[:cut], word[cut:]
         if (first[-1] in _VOWEL_LETTERS or rest[0] in _VOWEL_LETTERS
