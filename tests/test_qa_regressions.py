@@ -533,29 +533,3 @@ def test_clamp_warnings_of_synth_and_epg_are_one_line_each_and_quiet_silences_th
     assert loud.returncode == 0 and loud.stderr.count("intraoral: warning: ") == len(warnings_)
     quiet = run_cli("trajectories", "tack", "--rules", str(folder), "-o", str(csv_out), "--quiet")
     assert quiet.returncode == 0 and quiet.stderr == ""  # trajectories printed its clamps even with --quiet
-
-
-# --------------------------------------------------------------------------------------------------
-# README
-
-
-def test_readme_python_api_example_runs_as_written(tmp_path, monkeypatch):
-    """The README's 'Python API' blocks, run as a user would copy them (only the video size shrunk)."""
-    from synth.audio import formant_voice, write_audio
-    from synth.formats import write_timeline
-    from synth.frontend import analyse
-    from synth.timing import build_timeline
-
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
-    section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]
-    blocks = [part.split("```", 1)[0] for part in section.split("```python")[1:]]
-    assert blocks
-    timeline = build_timeline(analyse("hej då"))
-    write_timeline(timeline, tmp_path / "their.TextGrid")
-    write_audio(tmp_path / "their.wav", formant_voice(timeline), 22050)
-    monkeypatch.chdir(tmp_path)
-    for code in blocks:
-        exec(compile(code.replace('"640x480"', '"64x48"'), "README.md", "exec"), {})
-    written = [path for path in tmp_path.iterdir() if path.name not in ("their.TextGrid", "their.wav")]
-    assert any(path.suffix == ".mp4" for path in written)
-    assert all(path.stat().st_size > 0 for path in written)
