@@ -619,6 +619,8 @@ def register_render(sub, parent) -> None:
     p.add_argument("--background", default=None, metavar="COLOR", help="background colour, e.g. white or #202830")
     p.add_argument("--no-msaa", action="store_true", help="turn antialiasing off")
     p.add_argument("--model", metavar="FILE", help="tongue model file (default: the shipped speaker)")
+    p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast)")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files (as for 'synth')")
     p.set_defaults(run=run_still)
 
 
@@ -651,12 +653,17 @@ def run_still(args) -> int:
     from synth.atomic import check_writable
 
     check_writable(args.output)
+    if Path(args.output).suffix.lower() != ".png":
+        raise IntraoralError(f"{args.output}: a still is written as PNG; name the output FILE.png")
+    use_rules_folder(args)
     view, size, background = check_view(args.view), parse_size(args.size), parse_background(args.background)
     create_context().release()  # a missing EGL is reported before any synthesis work
     text = read_text_argument(args)
     if args.trajectories is not None:
         if text is not None:
             raise IntraoralError("give either TEXT or --trajectories FILE, not both")
+        if args.rate != 1.0:
+            raise IntraoralError("--rate applies to text; a trajectory file has its own timing")
         from synth.formats import read_trajectories
 
         result = pipeline.result_from_trajectories(read_trajectories(args.trajectories), model=args.model)
@@ -666,7 +673,9 @@ def run_still(args) -> int:
         from synth.frontend import analyse
         from synth.timing import build_timeline
 
-        timeline = build_timeline(analyse(text, user_lexicons=args.lexicon))
+        if not args.rate > 0:
+            raise IntraoralError(f"--rate must be a positive number, got {args.rate:g}")
+        timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
         result = pipeline.result_from_timeline(timeline, model=args.model)
     duration = result.duration_s
     if not 0.0 <= args.at <= duration:

@@ -174,13 +174,21 @@ def fit_to_duration(trajectories: Trajectories, duration_s: float) -> Trajectori
 
 def result_from_files(timing_path: str | os.PathLike, audio_path: str | os.PathLike | None = None, *,
                       model=None, collisions: str = "grid") -> Result:
-    """An integrator's own TTS output: phone timing file (+ optional WAV/FLAC) -> :class:`Result`."""
+    """An integrator's own TTS output: phone timing file + WAV/FLAC -> :class:`Result`.
+
+    Without ``audio_path`` the built-in formant voice speaks the timing (as ``intraoral audio
+    --timing`` does), so the video is never silent by accident.
+    """
     from synth.formats import read_timeline
 
     timeline = read_timeline(timing_path)
-    audio = sample_rate = None
     if audio_path is not None:
         from synth.audio import read_audio
 
         audio, sample_rate = read_audio(audio_path)
+    else:
+        from synth.audio import formant_voice
+
+        sample_rate = DEFAULT_SAMPLE_RATE_HZ
+        audio = formant_voice(timeline, sample_rate=sample_rate)
     return result_from_timeline(timeline, audio, sample_rate, model=model, collisions=collisions)

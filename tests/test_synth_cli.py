@@ -153,3 +153,23 @@ def test_missing_egl_is_one_clear_line(tmp_path):
     result = subprocess.run([sys.executable, "-m", "cli", "synth", "hej", "-o", str(out)], capture_output=True,
                             text=True, env=env)
     _assert_one_line_error(result, out, "EGL")
+
+
+def test_timing_without_audio_is_spoken_by_the_formant_voice(tmp_path):
+    grid, out = tmp_path / "hej.TextGrid", tmp_path / "hej.mp4"
+    assert run_cli("timeline", "Hej på dig", "--format", "textgrid", "-o", str(grid)).returncode == 0
+    result = run_cli("synth", "--timing", str(grid), "-o", str(out), "--size", "96x72", "--fps", str(FPS), "-q")
+    assert result.returncode == 0, result.stderr
+    with av.open(str(out)) as container:
+        samples = np.concatenate([f.to_ndarray().ravel() for f in container.decode(audio=0)])
+    assert np.abs(samples).max() > 0.05, "the video is silent"
+
+
+def test_still_takes_rate_and_refuses_other_picture_formats(tmp_path):
+    slow, fast = tmp_path / "slow.png", tmp_path / "fast.png"
+    assert run_cli("still", "mat", "--at", "0.3", "-o", str(slow), "--size", "96x72", "-q").returncode == 0
+    assert run_cli("still", "mat", "--at", "0.3", "-o", str(fast), "--size", "96x72", "--rate", "2",
+                   "-q").returncode == 0
+    assert slow.read_bytes() != fast.read_bytes()  # the same moment is another phase of the word
+    jpg = tmp_path / "x.jpg"
+    _assert_one_line_error(run_cli("still", "mat", "--at", "0.1", "-o", str(jpg)), jpg, "PNG")
