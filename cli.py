@@ -202,17 +202,11 @@ def timeline_from_args(args):
 
 
 def trajectories_with_warnings(timeline):
-    """Build trajectories, printing each clamping warning as one line on stderr."""
-    import warnings
-
+    """Build trajectories; each clamping warning is printed as one line on stderr (unless ``--quiet``)
+    by the warning hook of :func:`main`."""
     from synth.trajectory import build_trajectories
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        traj = build_trajectories(timeline)
-    for w in caught:
-        print(f"intraoral: warning: {w.message}", file=sys.stderr)
-    return traj
+    return build_trajectories(timeline)
 
 
 def run_timeline(args) -> int:
@@ -272,6 +266,8 @@ def run_plot(args) -> int:
     if args.trajectories is not None:
         if args.text is not None or args.text_file is not None:
             raise IntraoralError("give either TEXT or --trajectories FILE, not both")
+        if args.rate != 1.0:  # it would silently do nothing
+            raise IntraoralError("--rate applies to TEXT; with --trajectories FILE the times are the file's own")
         from synth.formats import read_timeline, read_trajectories
 
         traj = read_trajectories(args.trajectories)
@@ -402,6 +398,8 @@ def run_epg(args) -> int:
     text = read_text_argument(args)
     if (text is None) == (args.trajectories is None):
         raise IntraoralError("give either TEXT (or --text-file) or --trajectories FILE")
+    if args.trajectories is not None and args.rate != 1.0:  # it would silently do nothing
+        raise IntraoralError("--rate applies to TEXT; with --trajectories FILE the times are the file's own")
     model = load_model(args.model)
     if args.trajectories is not None:
         from synth.formats import read_trajectories
@@ -621,6 +619,8 @@ def register_render(sub, parent) -> None:
     p.add_argument("--background", default=None, metavar="COLOR", help="background colour, e.g. white or #202830")
     p.add_argument("--no-msaa", action="store_true", help="turn antialiasing off")
     p.add_argument("--model", metavar="FILE", help="tongue model file (default: the shipped speaker)")
+    p.add_argument("--rate", type=float, default=1.0, help="speaking rate factor (2 = twice as fast)")
+    p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files (as for 'synth')")
     p.set_defaults(run=run_still)
 
 
@@ -653,12 +653,17 @@ def run_still(args) -> int:
     from synth.atomic import check_writable
 
     check_writable(args.output)
+    if Path(args.output).suffix.lower() != ".png":
+        raise IntraoralError(f"{args.output}: a still is written as PNG; name the output FILE.png")
+    use_rules_folder(args)
     view, size, background = check_view(args.view), parse_size(args.size), parse_background(args.background)
     create_context().release()  # a missing EGL is reported before any synthesis work
     text = read_text_argument(args)
     if args.trajectories is not None:
         if text is not None:
             raise IntraoralError("give either TEXT or --trajectories FILE, not both")
+        if args.rate != 1.0:
+            raise IntraoralError("--rate applies to text; a trajectory file has its own timing")
         from synth.formats import read_trajectories
 
         result = pipeline.result_from_trajectories(read_trajectories(args.trajectories), model=args.model)
@@ -668,7 +673,9 @@ def run_still(args) -> int:
         from synth.frontend import analyse
         from synth.timing import build_timeline
 
-        timeline = build_timeline(analyse(text, user_lexicons=args.lexicon))
+        if not args.rate > 0:
+            raise IntraoralError(f"--rate must be a positive number, got {args.rate:g}")
+        timeline = build_timeline(analyse(text, user_lexicons=args.lexicon), rate=args.rate)
         result = pipeline.result_from_timeline(timeline, model=args.model)
     duration = result.duration_s
     if not 0.0 <= args.at <= duration:
@@ -800,10 +807,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warnings_as_one_line(*, quiet: bool, debug: bool) -> None:
+    """Python warnings (trajectory clamping, espeak phonemes...) as ``intraoral: warning: ...`` lines,
+    like every other message, instead of Python's two-line form with a source path; none with
+    ``--quiet``; Python's own form with ``--debug``."""
+    import warnings
+
+    if debug:
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if not quiet:
+            print(f"intraoral: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show
+    from synth.trajectory import TrajectoryClampWarning
+
+    warnings.simplefilter("always", TrajectoryClampWarning)  # every clamp is its own line (its own rule)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     debug = getattr(args, "debug", False)
+    _show_warnings_as_one_line(quiet=getattr(args, "quiet", False), debug=debug)
     if not hasattr(args, "run"):
         parser.print_help(sys.stderr)
         return 2

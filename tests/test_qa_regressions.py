@@ -6,6 +6,7 @@ Each test names the command that showed the bug; each fails on the code before i
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -328,6 +329,17 @@ def test_rate_and_voice_with_a_timing_file_are_refused(tmp_path, command, extra)
     assert not out.exists()
 
 
+@pytest.mark.parametrize("command, out", [("epg", "e.json"), ("plot", "p.png")])
+def test_rate_with_a_trajectory_file_is_refused(tmp_path, command, out):
+    """`intraoral epg --trajectories t.csv --rate 2` ignored --rate without a word."""
+    times, values = _tracks_200_hz(0.2)
+    source = tmp_path / "t.csv"
+    _write_csv(source, times, values)
+    result = run_cli(command, "--trajectories", str(source), "--rate", "2", "-o", str(tmp_path / out))
+    assert result.returncode == 2 and "--rate applies to TEXT" in result.stderr
+    assert not (tmp_path / out).exists()
+
+
 # --------------------------------------------------------------------------------------------------
 # The same text gives the same message everywhere
 
@@ -467,3 +479,57 @@ def test_json_type_names_in_messages_are_json_words(tmp_path):
     result = run_cli("convert", str(path), "-o", str(tmp_path / "w.pho"))
     assert result.returncode == 2
     assert "'words': expected a list, found an object" in result.stderr
+
+
+# --------------------------------------------------------------------------------------------------
+# Lab model files with malformed metadata
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda meta: [], "metadata is not a JSON object"),
+    (lambda meta: {**meta, "ema_coils": 5}, "malformed metadata or arrays"),
+    (lambda meta: {**meta, "jaw": 5}, "jaw: expected an object with hinge"),
+])
+def test_model_file_with_malformed_metadata_is_bad_input(tmp_path, change, message):
+    """`intraoral epg ta --model lab.npz` with metadata [] or a number for ema_coils or jaw gave
+    'internal error: AttributeError / TypeError' (exit 1)."""
+    import json
+
+    from synth.model import DEFAULT_MODEL_PATH
+
+    with np.load(DEFAULT_MODEL_PATH, allow_pickle=False) as archive:
+        arrays = {k: archive[k] for k in archive.files}
+    arrays["metadata"] = np.array(json.dumps(change(json.loads(str(arrays["metadata"])))))
+    path, out = tmp_path / "lab.npz", tmp_path / "e.json"
+    np.savez(path, **arrays)
+    result = run_cli("epg", "ta", "--model", str(path), "-o", str(out))
+    assert result.returncode == 2, result.stderr
+    assert f"{path}: not a usable tongue model file: {message}" in result.stderr
+    assert not out.exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# Warnings
+
+
+def test_clamp_warnings_of_synth_and_epg_are_one_line_each_and_quiet_silences_them(tmp_path):
+    """`intraoral synth/epg TEXT --rules DIR` with overshooting targets printed Python's two-line
+    warnings ('.../synth/pipeline.py:121: TrajectoryClampWarning: ...' plus a source line), even
+    with --quiet."""
+    folder = _rules_copy(tmp_path)
+    targets = folder / "targets.rules"
+    targets.write_text(re.sub(r"resist [0-9.]+", "resist 1", targets.read_text(encoding="utf-8")), encoding="utf-8")
+    out = tmp_path / "e.json"
+    result = run_cli("epg", "tack", "--rules", str(folder), "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    lines = result.stderr.strip().splitlines()
+    warnings_ = [ln for ln in lines if "clamped to [-1, 1]" in ln]
+    assert warnings_ and all(ln.startswith("intraoral: warning: ") for ln in warnings_)
+    assert "pipeline.py" not in result.stderr and "Warning:" not in result.stderr
+    quiet = run_cli("epg", "tack", "--rules", str(folder), "-o", str(out), "--quiet")
+    assert quiet.returncode == 0 and quiet.stderr == ""
+    csv_out = tmp_path / "t.csv"
+    loud = run_cli("trajectories", "tack", "--rules", str(folder), "-o", str(csv_out))
+    assert loud.returncode == 0 and loud.stderr.count("intraoral: warning: ") == len(warnings_)
+    quiet = run_cli("trajectories", "tack", "--rules", str(folder), "-o", str(csv_out), "--quiet")
+    assert quiet.returncode == 0 and quiet.stderr == ""  # trajectories printed its clamps even with --quiet
