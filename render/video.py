@@ -487,6 +487,8 @@ def write_result_video(result, path, *, view: str = "sagittal", size=(640, 480),
     written: list = []
     if frames_dir is not None:
         Path(frames_dir).mkdir(exist_ok=True)
+        for stale in Path(frames_dir).glob("frame_[0-9][0-9][0-9][0-9][0-9].png"):
+            stale.unlink()  # frames of an earlier, longer run would read as part of this one
         frames = _saving_frames(frames, frames_dir, written)
     try:
         return write_video(path, frames, fps=options["fps"], audio=result.audio, sample_rate=result.sample_rate,

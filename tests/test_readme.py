@@ -30,3 +30,13 @@ def test_readme_python_api_examples_run(tmp_path, monkeypatch):
         with av.open(name) as container:
             assert [s.type for s in container.streams] == ["video", "audio"] or \
                    sorted(s.type for s in container.streams) == ["audio", "video"]
+
+
+def test_readme_rendering_example_runs(tmp_path, monkeypatch):
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## Rendering and video"):text.index("## Python API")]
+    (block,) = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(block.replace("(640, 480)", "(96, 72)"), "README.md (rendering)", "exec"), {})
+    with av.open("out.mp4") as container:
+        assert container.streams.video[0].codec_context.width == 96

@@ -173,3 +173,17 @@ def test_still_takes_rate_and_refuses_other_picture_formats(tmp_path):
     assert slow.read_bytes() != fast.read_bytes()  # the same moment is another phase of the word
     jpg = tmp_path / "x.jpg"
     _assert_one_line_error(run_cli("still", "mat", "--at", "0.1", "-o", str(jpg)), jpg, "PNG")
+
+
+def test_frames_folder_keeps_only_this_runs_frames(tmp_path):
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    (frames / "frame_09999.png").write_bytes(b"stale")
+    (frames / "notes.txt").write_text("mine")
+    out = tmp_path / "x.mp4"
+    result = run_cli("synth", "hej", "-o", str(out), "--size", "96x72", "--fps", str(FPS), "--frames", str(frames), "-q")
+    assert result.returncode == 0, result.stderr
+    pngs = sorted(p.name for p in frames.glob("frame_*.png"))
+    _, _, decoded = probe(out)
+    assert len(pngs) == len(decoded) and "frame_09999.png" not in pngs
+    assert (frames / "notes.txt").read_text() == "mine"
