@@ -281,6 +281,10 @@ def run_plot(args) -> int:
                       f"{args.trajectories} {traj_s:.3f} s: the phone labels may belong to another utterance",
                       file=sys.stderr)
         title = Path(args.trajectories).name
+        if timeline is None and traj.timeline is None:
+            title += " (no phone labels: a CSV carries no timing; add --timing FILE, or save .json/.npz)"
+            info(args, f"note: {args.trajectories} has no phone timing, so the plot has no phone labels; "
+                       "pass --timing FILE (or write the trajectories as .json/.npz, which keep it)")
     else:
         timeline = timeline_from_args(args)
         traj = trajectories_with_warnings(timeline)

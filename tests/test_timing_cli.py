@@ -207,3 +207,13 @@ def test_rate_applies_to_trajectories_and_plot(tmp_path):
         frames[rate] = len(out.read_text(encoding="utf-8").splitlines()) - 1
     assert frames["2"] == pytest.approx(frames["1"] / 2, rel=0.05)
     assert run_cli("plot", "Sju", "--rate", "2", "-o", str(tmp_path / "p.png")).returncode == 0
+
+
+def test_plot_of_a_csv_without_timing_says_how_to_get_phone_labels(tmp_path):
+    csv, png = tmp_path / "s.csv", tmp_path / "s.png"
+    assert run_cli("trajectories", "asa", "-o", str(csv)).returncode == 0
+    result = run_cli("plot", "--trajectories", str(csv), "-o", str(png))
+    assert result.returncode == 0 and png.stat().st_size > 0
+    assert "--timing FILE" in result.stderr
+    quiet = run_cli("plot", "--trajectories", str(csv), "-o", str(png), "-q")
+    assert quiet.returncode == 0 and quiet.stderr == ""
