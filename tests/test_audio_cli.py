@@ -86,8 +86,6 @@ def test_audio_from_a_textgrid_or_pho_lasts_as_long_as_its_timing(tmp_path, suff
 def test_espeak_voice_writes_its_own_audio(tmp_path):
     out, resampled = tmp_path / "espeak.wav", tmp_path / "espeak16k.flac"
     result = run_cli("audio", TEXT, "--voice", "espeak", "-o", str(out))
-    if result.returncode == 2 and "espeak" in result.stderr and "install" in result.stderr:
-        pytest.skip("libespeak-ng is not available here")
     assert result.returncode == 0, result.stderr
     samples, rate = read_audio(out)
     assert len(samples) / rate > 0.5 and np.max(np.abs(samples)) > 0.05

@@ -174,11 +174,9 @@ def test_header_documents_every_coil_column():
 
 
 def _real_model():
-    model_module = pytest.importorskip("synth.model")
-    try:
-        return model_module, model_module.load_model()
-    except Exception as exc:                       # the shipped model file is not there yet
-        pytest.skip(f"shipped model not loadable: {exc}")
+    import synth.model as model_module
+
+    return model_module, model_module.load_model()
 
 
 def test_cli_round_trip_with_shipped_model(tmp_path):

@@ -15,10 +15,7 @@ TEXT = "Sju sjösjuka sjömän"
 
 @pytest.fixture(scope="module")
 def spoken():
-    try:
-        return espeak_voice(TEXT)
-    except MissingDependencyError as exc:  # pragma: no cover - the wheel is a declared dependency
-        pytest.skip(str(exc))
+    return espeak_voice(TEXT)  # espeakng-loader is a declared dependency: no skip when it is missing
 
 
 def test_timeline_ends_within_20_ms_of_the_audio(spoken):
