@@ -93,6 +93,17 @@ class FormantRules:
     path: str
 
 
+def _assignments(tokens, path, number: int, keys, form: str):
+    """Yield ``(where, name, value)`` for ``NAME=number`` tokens [(column, text)], NAME from ``keys``;
+    anything else is an :class:`IntraoralError` at ``path:line:column`` naming the expected ``form``."""
+    for column, token in tokens:
+        name, eq, value = token.partition("=")
+        where = f"{path}:{number}:{column}"
+        if not eq or name not in keys:
+            raise IntraoralError(f"{where}: expected {form} one of {', '.join(sorted(keys))}, found {token!r}")
+        yield where, name, _number(value, where, name)
+
+
 def _number(token: str, where: str, what: str) -> float:
     try:
         value = float(token)
@@ -131,13 +142,8 @@ def parse_formant_rules(text: str, path: str = RULE_FILE) -> FormantRules:
         if first == "set":
             if len(tokens) == 1:
                 raise IntraoralError(f"{path}:{number}:{col}: expected NAME=VALUE after 'set'")
-            for c, token in tokens[1:]:
-                name, eq, value = token.partition("=")
-                where = f"{path}:{number}:{c}"
-                if not eq or name not in _GLOBAL_KEYS:
-                    raise IntraoralError(f"{where}: expected NAME=VALUE with NAME one of "
-                                         f"{', '.join(sorted(_GLOBAL_KEYS))}, found {token!r}")
-                settings[name] = _number(value, where, name)
+            for _, name, value in _assignments(tokens[1:], path, number, _GLOBAL_KEYS, "NAME=VALUE with NAME"):
+                settings[name] = value
             continue
         if first not in table:
             raise IntraoralError(f"{path}:{number}:{col}: unknown phone {first!r} "
@@ -166,13 +172,8 @@ def parse_formant_rules(text: str, path: str = RULE_FILE) -> FormantRules:
             bandwidths.append(value)
         feats = table[first]
         values: dict[str, float] = {"AV": 60.0 if feats.voicing == "voiced" else 0.0}
-        for c, token in tokens[9:]:
-            name, eq, value = token.partition("=")
-            where = f"{path}:{number}:{c}"
-            if not eq or name not in _SETTING_KEYS:
-                raise IntraoralError(f"{where}: expected key=value with key one of "
-                                     f"{', '.join(sorted(_SETTING_KEYS))}, found {token!r}")
-            values[name] = _number(value, where, name)
+        for where, name, value in _assignments(tokens[9:], path, number, _SETTING_KEYS, "key=value with key"):
+            values[name] = value
             if name == "coart" and not 0.0 <= values[name] <= 1.0:
                 raise IntraoralError(f"{where}: coart must be between 0 and 1, found {value}")
         if feats.is_vowel and None in formants:
