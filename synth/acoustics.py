@@ -295,3 +295,10 @@ def formants(af: AreaFunction, frequencies_hz: np.ndarray = FREQUENCIES_HZ) -> F
     front, _ = resonances(transfer.front, transfer.frequencies_hz, n_peaks=3, ceiling_hz=9000.0)
     return Formants(frequencies_hz=freqs, bandwidths_hz=bws, zeros_hz=zeros, zero_bandwidths_hz=zero_bws,
                     front_hz=front, constriction_cm2=area, constriction_section=section, times_s=af.times_s)
+
+
+def join_formants(parts: list) -> Formants:
+    """Consecutive :class:`Formants` (e.g. of the chunks of an utterance) joined into one."""
+    names = ("frequencies_hz", "bandwidths_hz", "zeros_hz", "zero_bandwidths_hz", "front_hz", "constriction_cm2",
+             "constriction_section", "times_s")
+    return Formants(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in names})

@@ -327,12 +327,15 @@ def midsagittal(model, shapes: Shapes, tract: TractShapes | None = None) -> dict
             "lower_incisor": lower_incisor}
 
 
-def airway_boundaries(model, shapes: Shapes, tract: TractShapes | None = None) -> tuple[np.ndarray, np.ndarray]:
+def airway_boundaries(model, shapes: Shapes, tract: TractShapes | None = None, *,
+                      with_epiglottis: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """The midsagittal walls of the airway per frame, both from the lips to the glottis, (x, z) mm:
     ``posterior`` [shape=(n, K, 2)] (upper lip's inner face, upper incisor, hard palate, the velum's
     oral surface, the posterior pharyngeal wall) and ``anterior`` [shape=(n, K', 2)] (lower lip's
     inner face, lower incisor, the tongue's upper surface tip to root, epiglottis, larynx). The
-    acoustics measure the tract's cross-distances between them."""
+    acoustics measure the tract's cross-distances between them; they pass ``with_epiglottis=False``
+    (the anterior wall then runs from the tongue root straight to the larynx): the epiglottis is a
+    thin flap with air on both sides of it, not a wall of the airway."""
     tract = tract if tract is not None else tract_shapes(model, shapes)
     parts = midsagittal(model, shapes, tract)
     fixed = outlines(model)
@@ -355,6 +358,8 @@ def airway_boundaries(model, shapes: Shapes, tract: TractShapes | None = None) -
                                 parts["palate"], oral, tile(below_velum)], axis=1)
     epiglottis = fixed["epiglottis"]
     front_of_epiglottis = epiglottis[: len(epiglottis) // 2][::-1]          # tip down to its stalk
+    if not with_epiglottis:
+        front_of_epiglottis = front_of_epiglottis[:0]
     anterior = np.concatenate([parts["lower_lip"][:, edge::-1], parts["lower_incisor"][:, :3],
                                parts["tongue"], tile(front_of_epiglottis), tile(larynx[:bottom + 1])], axis=1)
     return posterior, anterior

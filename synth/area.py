@@ -1,32 +1,42 @@
-"""The vocal tract's area function per frame: glottis to lips, from the speaker model's shapes.
+"""The vocal tract's area function per frame: glottis to lips, from the geometry the video shows.
 
 How a 3D shape becomes areas (all frames at once):
 
-1. **Midsagittal walls.** The tongue's upper midline (the mean of the two vertices either side of
-   y = 0 in each of its 20 gridplanes, root to tip, after collision handling) is the moving lower
-   wall; the lower incisors and the floor of the mouth (the jaw's boundary grid at y = 0, moved by the
-   jaw's pose) are the lower wall in front of the tongue; the palate's boundary grid at y = 0 (upper
-   teeth, alveolar ridge, hard palate) is the upper wall. Behind and below the palate the fixed walls
-   of :data:`PROVISIONAL_WALLS` (velum, posterior pharyngeal wall, larynx) stand in for the speaker
-   model's own until it carries them.
+1. **Midsagittal walls** are those of :func:`synth.anatomy.airway_boundaries`, the outlines the
+   sagittal view draws: the posterior/upper wall (upper lip's inner face, upper incisor, hard
+   palate, the velum's oral surface as the velum parameter moves it, the posterior pharyngeal wall
+   down to the glottis) and the anterior/lower wall (lower lip's inner face, lower incisor carried
+   by the jaw, the tongue's corrected upper surface, larynx). The epiglottis is left out: it is a
+   thin flap with air on both sides (vallecula in front, the laryngeal vestibule behind), and as a
+   wall it would make a constriction 5 cm above the glottis in every vowel.
 2. **Grid lines** in the midsagittal plane (a semi-polar grid as in Mermelstein 1973 and Maeda
-   1979): horizontal lines up the pharynx, lines radiating from a centre inside the tongue through
-   the velar and palatal region, vertical lines in front of the teeth. Along each line the distance
-   ``d`` between the lower wall's and the upper wall's crossings is the midsagittal width of the
-   airway there (0 where the tongue touches); the line's midpoint is on the tract's midline, and the
-   distances between successive midpoints are the section lengths.
-3. **Distance to area**: ``A = alpha d^beta`` per region (pharynx, velar, palatal, alveolar, larynx),
-   the power law of Heinz & Stevens (1964) and Sundberg, Johansson, Wilbain & Lindblom (1987, Swedish
-   speakers): the transverse width of the tract grows with its midsagittal width, so the area grows
-   faster than ``d``. The coefficients in :data:`REGION_COEFFICIENTS` are of the size those studies
-   report (beta 1.4-1.5, alpha 1.5-2.6 cm^(2-beta)), chosen for this speaker, not copied from a table.
-   Midsagittal distances are used rather than true 3D cross-sections because the model has surfaces
-   only for tongue, palate and jaw; the lateral walls of the pharynx and cheeks that bound a
-   cross-section are not modelled, and the power law is the published way to stand in for them.
-4. **Lips**: a tube in front of the incisors whose area and length come from the lip articulators
-   (provisional: :func:`provisional_lips_and_velum` from the timeline's phones).
-5. **Nasal branch**: fixed nasal tract areas (:data:`NASAL_AREAS_CM2`), coupled at the velum by the
-   velopharyngeal port area (cm²).
+   1979): horizontal lines up the pharynx from the glottis, lines radiating from a centre inside
+   the tongue through the velar and palatal region, vertical lines behind the incisors. Along each line the
+   distance ``d`` between the anterior wall's and the posterior wall's crossings is the midsagittal
+   width of the airway there (0 where they touch); the line's midpoint is on the tract's midline,
+   and the distances between successive midpoints are the section lengths.
+3. **Distance to area**: ``A = alpha d^beta`` per region (pharynx, velar, palatal, alveolar,
+   larynx), the power law of Heinz & Stevens (1964) and Sundberg, Johansson, Wilbain & Lindblom
+   (1987, Swedish speakers): the transverse width of the tract grows with its midsagittal width, so
+   the area grows faster than ``d``. The coefficients in :data:`REGION_COEFFICIENTS` are of the
+   size those studies report (beta 1.4-2.0, alpha 1.4-2.6 cm^(2-beta)), chosen for this speaker,
+   not copied from a table. Behind the palate the model has no lateral walls (pharynx, cheeks), so
+   the power law stands in for them there.
+4. **Lateral channels** where the model does have the third dimension, under the hard palate: the
+   gap between the palate surface and the tongue's upper surface (or, beside a tongue edge that does
+   not touch the palate, the lower teeth), integrated across outside the central strip, and never
+   wider than the channel behind it (:func:`lateral_areas`).
+   Where the tongue seals the midline but not its sides (/l/), the section keeps that area; where
+   the sides touch too (/t d n/, the horseshoe of the EPG), it is closed. The section's area is the
+   larger of the power law's and the lateral channels'.
+5. **Lips**: the lip tube runs from the incisor edge to the lips' red edges (its length the lips'
+   protrusion); its cross-sections are true ones of the lip surfaces: the vertical gap between the
+   upper and the lower lip in every lip column, integrated across the mouth, just inside the red
+   edges and at them (the outlet, :attr:`synth.anatomy.TractShapes.lip_gap_profile_mm`), so spread,
+   protruded and compressed lips differ by their geometry alone.
+6. **Nasal branch**: fixed nasal tract areas (:data:`NASAL_AREAS_CM2`), coupled at the velum by the
+   velopharyngeal port area of the geometry (:attr:`synth.anatomy.TractShapes.port_area_cm2`, the
+   gap between the velum and the posterior pharyngeal wall).
 """
 
 from __future__ import annotations
@@ -35,27 +45,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.types import Shapes, Timeline
+from synth.types import Shapes
 
 MIN_AREA_CM2 = 1e-4
 """Area of a closed section (the acoustics need a finite impedance; 0.01 mm² passes no sound)."""
 
-# Provisional fixed anatomy (mm, x backwards, z up, origin at the upper incisor edge): the velum's oral
-# surface from the end of the palate grid, the posterior pharyngeal wall and the larynx.
-PROVISIONAL_UPPER_WALL_MM = np.array([
-    (74.0, 5.0), (81.0, -1.0), (87.0, -9.0), (89.0, -20.0), (89.5, -40.0), (89.0, -60.0), (87.0, -72.0),
-    (86.0, -90.0)])
-"""Behind the palate grid: velum (to x = 81), posterior pharyngeal wall, back of the larynx."""
-PROVISIONAL_LOWER_WALL_MM = np.array([
-    (71.0, -44.0), (73.0, -52.0), (77.0, -60.0), (79.0, -66.0), (79.5, -75.0), (80.0, -90.0)])
-"""Below the tongue root: vallecula and epiglottis, front of the larynx tube."""
-GLOTTIS_Z_MM = -76.0
-"""Height of the glottis (the first grid line)."""
-
+PHARYNX_TOP_Z_MM = -14.0
+PHARYNX_STEP_MM = 4.0
 POLAR_CENTRE_MM = (47.0, -12.0)
-PHARYNX_LINE_Z_MM = np.arange(GLOTTIS_Z_MM, -14.0 + 1e-9, 4.0)
 POLAR_ANGLES_DEG = np.arange(0.0, 150.0 + 1e-9, 6.0)
 FRONT_LINE_X_MM = np.array([6.0, 3.5, 1.0])
+LIP_ROWS_FROM_EDGE = (2, 0)
+"""The lip tube's sections, incisors to red edges: rows of the lips' inner faces counted back from
+the red edge (0: the red edges, the outlet)."""
+LIP_SECTIONS = len(LIP_ROWS_FROM_EDGE)
+LARYNX_TOP_Z_MM = -60.0
 
 REGION_COEFFICIENTS = {
     # region: (alpha cm^(2-beta), beta)
@@ -67,13 +71,21 @@ REGION_COEFFICIENTS = {
     "incisor": (1.6, 1.5),
 }
 
+LATERAL_REGIONS = ("palatal", "alveolar", "incisor")
+"""Regions whose sections may keep lateral channels (the tongue under the palate grid)."""
+LATERAL_CENTRE_HALF_WIDTH_MM = 4.0
+"""The central strip the midsagittal width already speaks for: lateral channels are counted outside it."""
+CONTACT_TOLERANCE_MM = 1.5
+"""A tongue point within this of the palate is in contact (the grid collision's error is up to
+sqrt(2) mm; the EPG counts touching the same way), so a sealed side passes no air."""
+
+SLIT_TOLERANCE_MM = 1.5
+"""Where the walls overlap along a grid line, the slit between them is their shortest distance less
+this (the grid collision's error bound, sqrt(2) mm): a tongue pressed onto the teeth stays closed."""
+
 NASAL_AREAS_CM2 = np.array([2.0, 2.6, 3.2, 3.6, 4.0, 4.0, 3.6, 2.8, 1.8, 1.1])
 """Nasal tract from the velopharyngeal port to the nostrils, both sides together (10 x 1.15 cm)."""
 NASAL_SECTION_CM = 1.15
-
-LIP_LENGTH_SPREAD_CM = 1.0
-LIP_LENGTH_ROUNDED_CM = 1.6
-LIP_SECTIONS = 2
 
 
 @dataclass
@@ -85,11 +97,18 @@ class GridLine:
     region: str
 
 
-def grid_lines() -> list[GridLine]:
-    """The cutting lines glottis to incisors, in order along the tract."""
+def glottis_z_mm(model) -> float:
+    """Height (mm) of the glottis: the larynx outline's lowest point."""
+    larynx = np.asarray(model.tract["outline_larynx"], float)
+    return float(larynx[:, 1].min())
+
+
+def grid_lines(model) -> list[GridLine]:
+    """The fixed cutting lines glottis to incisors, in order along the tract (the lip lines, which
+    move with the lips, are added per frame by :func:`midsagittal_distances`)."""
     lines = []
-    for z in PHARYNX_LINE_Z_MM:
-        region = "larynx" if z < -60 else "pharynx"
+    for z in np.arange(glottis_z_mm(model) + 1.0, PHARYNX_TOP_Z_MM + 1e-9, PHARYNX_STEP_MM):
+        region = "larynx" if z < LARYNX_TOP_Z_MM else "pharynx"
         lines.append(GridLine(np.array([40.0, z]), np.array([1.0, 0.0]), region))
     cx, cz = POLAR_CENTRE_MM
     for angle in POLAR_ANGLES_DEG:
@@ -102,24 +121,15 @@ def grid_lines() -> list[GridLine]:
 
 
 @dataclass
-class LipsAndVelum:
-    """Per-frame lip tube and velopharyngeal port: ``lip_area_cm2``, ``lip_length_cm`` and
-    ``port_area_cm2`` [shape=(n_frames,)]."""
-
-    lip_area_cm2: np.ndarray
-    lip_length_cm: np.ndarray
-    port_area_cm2: np.ndarray
-
-
-@dataclass
 class AreaFunction:
     """Area functions of all frames, glottis (index 0) to lips.
 
     ``areas_cm2`` and ``lengths_cm`` [shape=(n_frames, n_sections)]; ``midline_mm``
-    [shape=(n_frames, n_grid, 2)] the (x, z) midpoints of the grid lines; ``velum_section`` the index
-    of the section where the nasal branch couples; ``port_area_cm2`` [shape=(n_frames,)];
+    [shape=(n_frames, n_sections, 2)] the (x, z) midpoints of the grid lines; ``velum_section`` the
+    index of the section where the nasal branch couples; ``port_area_cm2`` [shape=(n_frames,)];
     ``nasal_areas_cm2``/``nasal_lengths_cm`` [shape=(n_nasal,)] port to nostrils; ``times_s``
-    [shape=(n_frames,)]; ``regions`` the region name of each section.
+    [shape=(n_frames,)]; ``regions`` the region name of each section; ``lateral_cm2``
+    [shape=(n_frames, n_sections)] the lateral channels' share of each section (0 where none).
     """
 
     areas_cm2: np.ndarray
@@ -131,6 +141,7 @@ class AreaFunction:
     nasal_lengths_cm: np.ndarray
     times_s: np.ndarray
     regions: list
+    lateral_cm2: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -143,9 +154,10 @@ class AreaFunction:
 
     def take(self, frames) -> "AreaFunction":
         """The frames ``frames`` (an index array or a slice) of this area function."""
+        lateral = None if self.lateral_cm2 is None else self.lateral_cm2[frames]
         return AreaFunction(self.areas_cm2[frames], self.lengths_cm[frames], self.midline_mm[frames],
                             self.velum_section, self.port_area_cm2[frames], self.nasal_areas_cm2,
-                            self.nasal_lengths_cm, self.times_s[frames], self.regions)
+                            self.nasal_lengths_cm, self.times_s[frames], self.regions, lateral)
 
     def constriction(self, *, from_section: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(index, area cm²) of the narrowest section at or after ``from_section``, per frame."""
@@ -168,51 +180,14 @@ def uniform_tube(length_cm: float = 17.5, area_cm2: float = 3.0, n_sections: int
 # Geometry
 
 
-def tongue_midline(model, vertices: np.ndarray) -> np.ndarray:
-    """The tongue's upper midline root to tip [shape=(n_frames, 20, 2)] (x, z) mm: per gridplane the
-    mean of the two upper-surface vertices either side of y = 0."""
-    pairs = _midline_pairs(model)
-    points = vertices[:, pairs, :].mean(axis=2)  # (n, planes, 3)
-    return points[:, :, [0, 2]]
-
-
-def _midline_pairs(model) -> np.ndarray:
-    cached = getattr(model, "_midline_pairs_cache", None)
-    if cached is not None:
-        return cached
-    rest = model.rest_vertices
-    pairs = []
-    for plane in np.unique(model.plane_of_vertex):
-        upper = np.flatnonzero((model.plane_of_vertex == plane) & ~model.underside.astype(bool))
-        left = upper[rest[upper, 1] < 0]
-        right = upper[rest[upper, 1] >= 0]
-        pairs.append((left[np.argmax(rest[left, 1])], right[np.argmin(rest[right, 1])]))
-    result = np.asarray(pairs)
-    try:
-        model._midline_pairs_cache = result
-    except AttributeError:
-        pass
-    return result
-
-
-def _palate_midline(model) -> np.ndarray:
-    j = int(np.argmin(np.abs(model.palate_grid_y)))
-    return np.stack([model.palate_grid_x, model.palate_grid_z[:, j]], axis=1)
-
-
-def _jaw_midline(model) -> np.ndarray:
-    j = int(np.argmin(np.abs(model.jaw_grid_y)))
-    return np.stack([model.jaw_grid_x, model.jaw_grid_z[:, j]], axis=1)
-
-
 def _crossings(origin: np.ndarray, direction: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances ``s`` along lines ``origin + s direction`` [shape=(G, 2)] to segments a->b
+    """Distances ``s`` along lines ``origin + s direction`` [shape=(..., G, 2)] to segments a->b
     [shape=(..., S, 2)]: [shape=(..., G, S)], NaN where a line misses a segment."""
     e = b - a  # (..., S, 2)
     ex, ez = e[..., None, :, 0], e[..., None, :, 1]
-    wx = a[..., None, :, 0] - origin[:, None, 0]
-    wz = a[..., None, :, 1] - origin[:, None, 1]
-    ux, uz = direction[:, None, 0], direction[:, None, 1]
+    wx = a[..., None, :, 0] - origin[..., :, None, 0]
+    wz = a[..., None, :, 1] - origin[..., :, None, 1]
+    ux, uz = direction[..., :, None, 0], direction[..., :, None, 1]
     denom = ux * ez - uz * ex
     with np.errstate(divide="ignore", invalid="ignore"):
         s = (wx * ez - wz * ex) / denom
@@ -221,187 +196,269 @@ def _crossings(origin: np.ndarray, direction: np.ndarray, a: np.ndarray, b: np.n
     return np.where(hit, s, np.nan)
 
 
-def _first_beyond(s: np.ndarray, floor: np.ndarray) -> np.ndarray:
-    """Smallest crossing above ``floor`` per line (NaN if none): s [shape=(..., G, S)], floor (..., G)."""
-    masked = np.where(s > floor[..., None], s, np.inf)
-    out = masked.min(axis=-1)
-    return np.where(np.isfinite(out), out, np.nan)
+def _split_fixed(polyline):
+    """(fixed segments [shape=(S_f, 2)] x2 (start, end), moving segments [shape=(n, S_m, 2)] x2) of a
+    polyline [shape=(n, K, 2)]: a segment whose two ends are the same in every frame is fixed."""
+    still = np.all(polyline == polyline[:1], axis=(0, 2))
+    fixed = still[:-1] & still[1:]
+    a, b = polyline[:, :-1], polyline[:, 1:]
+    return (a[0, fixed], b[0, fixed]), (a[:, ~fixed], b[:, ~fixed])
 
 
-def _upper_wall(model) -> np.ndarray:
-    palate = _palate_midline(model)
-    return np.vstack([palate, PROVISIONAL_UPPER_WALL_MM])
+def _walls_along(origin, direction, posterior, anterior):
+    """(s_low, s_up) [shape=(n, G)] along lines ``origin``/``direction`` [shape=(G, 2)]: the farthest
+    crossing of the anterior wall and the nearest crossing of the posterior wall beyond the line's
+    origin (the origin itself where a line starts inside the airway). The walls' fixed segments
+    (palate, pharyngeal wall, larynx) are crossed once for all frames."""
+    n = posterior.shape[0]
+    (fa, fb), (ma, mb) = _split_fixed(anterior)
+    s_fixed = _crossings(origin, direction, fa[None], fb[None])                 # (1, G, S_f)
+    s_moving = _crossings(origin, direction, ma, mb)                            # (n, G, S_m)
+    low_fixed = np.max(np.where(np.isnan(s_fixed), -np.inf, s_fixed), axis=-1, initial=-np.inf)
+    low_moving = np.max(np.where(np.isnan(s_moving), -np.inf, s_moving), axis=-1, initial=-np.inf)
+    s_low = np.maximum(low_fixed, low_moving)
+    s_low = np.where(np.isfinite(s_low), s_low, 0.0)
+    (fa, fb), (ma, mb) = _split_fixed(posterior)
+    s_fixed = _crossings(origin, direction, fa[None], fb[None])
+    s_moving = _crossings(origin, direction, ma, mb)
+    up_fixed = np.min(np.where(s_fixed > 0.0, s_fixed, np.inf), axis=-1, initial=np.inf)
+    up_moving = np.min(np.where(s_moving > 0.0, s_moving, np.inf), axis=-1, initial=np.inf)
+    s_up = np.broadcast_to(np.minimum(up_fixed, up_moving), (n, origin.shape[0]))
+    s_up = np.where(np.isfinite(s_up), s_up, s_low)
+    return s_low, s_up
 
 
-def midsagittal_distances(model, shapes: Shapes) -> tuple[np.ndarray, np.ndarray]:
-    """(d mm [shape=(n_frames, G)], midpoints (x, z) mm [shape=(n_frames, G, 2)]) along the grid lines."""
-    lines = grid_lines()
+def _slit_widths(points, posterior):
+    """Shortest distance (mm) [shape=(n, G)] from ``points`` [shape=(n, G, 2)] to the polyline
+    ``posterior`` [shape=(n, K, 2)]."""
+    a, b = posterior[:, None, :-1], posterior[:, None, 1:]                 # (n, 1, S, 2)
+    e = b - a
+    w = points[:, :, None, :] - a
+    t = np.clip((w * e).sum(-1) / np.maximum((e * e).sum(-1), 1e-12), 0.0, 1.0)
+    nearest = a + t[..., None] * e
+    return np.sqrt(((points[:, :, None, :] - nearest) ** 2).sum(-1)).min(axis=-1)
+
+
+def midsagittal_distances(model, shapes: Shapes, tract=None, posterior=None, anterior=None):
+    """(d mm [shape=(n, G)], midpoints (x, z) mm [shape=(n, G, 2)], crossing of the anterior wall
+    (x, z) [shape=(n, G, 2)]) along the fixed grid lines (:func:`grid_lines`), glottis to incisors."""
+    from synth.anatomy import airway_boundaries, tract_shapes
+
+    if posterior is None or anterior is None:
+        tract = tract if tract is not None else tract_shapes(model, shapes)
+        posterior, anterior = airway_boundaries(model, shapes, tract, with_epiglottis=False)
+    lines = grid_lines(model)
     origin = np.stack([g.origin for g in lines])
     direction = np.stack([g.direction for g in lines])
-    n = shapes.vertices.shape[0]
-
-    tongue = tongue_midline(model, shapes.vertices)  # (n, P, 2)
-    lower_fixed = PROVISIONAL_LOWER_WALL_MM
-    # jaw floor in front of the tongue, moved by the jaw pose (x, z of R p + t)
-    jaw = _jaw_midline(model)
-    jaw3 = np.stack([jaw[:, 0], np.zeros(len(jaw)), jaw[:, 1]], axis=1)
-    moved = np.einsum("nij,pj->npi", shapes.jaw_rotation, jaw3) + shapes.jaw_translation[:, None, :]
-    jaw_line = moved[:, :, [0, 2]]
-
-    s_tongue = _crossings(origin, direction, tongue[:, :-1], tongue[:, 1:])  # (n, G, P-1)
-    s_low = np.nanmax(np.where(np.isnan(s_tongue), -np.inf, s_tongue), axis=-1)
-    fixed = _crossings(origin, direction, lower_fixed[None, :-1], lower_fixed[None, 1:])[0]  # (G, S)
-    s_low = np.maximum(s_low, np.nanmax(np.where(np.isnan(fixed), -np.inf, fixed), axis=-1)[None, :])
-    # the jaw (lower incisors, floor of the mouth) bounds only the lines in front of the tongue body
-    front = np.flatnonzero([g.region in ("alveolar", "incisor") for g in lines])
-    s_jaw = _crossings(origin[front], direction[front], jaw_line[:, :-1], jaw_line[:, 1:])
-    s_low[:, front] = np.maximum(s_low[:, front], np.nanmax(np.where(np.isnan(s_jaw), -np.inf, s_jaw), axis=-1))
-    s_low = np.where(np.isfinite(s_low), s_low, 0.0)  # a line that starts in the airway starts at its origin
-
-    # the upper walls are fixed: each line meets them first at one distance from its origin; a tongue
-    # at or beyond it (within the collision tolerance) closes the airway there
-    upper = _upper_wall(model)
-    s_up_all = _crossings(origin, direction, upper[None, :-1], upper[None, 1:])[0]  # (G, S)
-    s_up = np.nanmin(np.where(s_up_all > 0, s_up_all, np.nan), axis=-1)  # (G,)
-    s_up = np.broadcast_to(np.where(np.isfinite(s_up), s_up, 0.0)[None, :], s_low.shape)
+    s_low, s_up = _walls_along(origin, direction, posterior, anterior)
     d = np.maximum(s_up - s_low, 0.0)
     mid_s = 0.5 * (s_low + np.maximum(s_up, s_low))
     midpoints = origin[None] + mid_s[..., None] * direction[None]
-    return d, midpoints
+    low_points = origin[None] + s_low[..., None] * direction[None]
+    # behind the incisors the walls may overlap along a line and still leave a slit between them
+    # (the lower incisors behind the upper ones, the overjet): there the slit's width counts
+    front = np.flatnonzero([g.region == "incisor" for g in lines])
+    slit = np.maximum(_slit_widths(low_points[:, front], posterior) - SLIT_TOLERANCE_MM, 0.0)
+    d[:, front] = np.where(s_up[:, front] <= s_low[:, front], slit, d[:, front])
+    return d, midpoints, low_points
 
 
-def area_function(model, shapes: Shapes, lips_velum: LipsAndVelum) -> AreaFunction:
-    """The area function of every frame of ``shapes`` (corrected vertices, jaw pose) [n_frames].
+def _palate_height(model, x, y):
+    """The palate surface's height (mm) above points ``x``, ``y`` (any shape; bilinear on the
+    palate's boundary grid; NaN outside it)."""
+    gx, gy, gz = model.palate_grid_x, model.palate_grid_y, model.palate_grid_z
+    fx = (x - gx[0]) / (gx[1] - gx[0])
+    fy = (y - gy[0]) / (gy[1] - gy[0])
+    inside = (fx >= 0) & (fx <= gx.size - 1) & (fy >= 0) & (fy <= gy.size - 1)
+    i = np.clip(np.floor(fx).astype(int), 0, gx.size - 2)
+    j = np.clip(np.floor(fy).astype(int), 0, gy.size - 2)
+    u, v = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
+    z = ((1 - u) * (1 - v) * gz[i, j] + u * (1 - v) * gz[i + 1, j] + (1 - u) * v * gz[i, j + 1]
+         + u * v * gz[i + 1, j + 1])
+    return np.where(inside, z, np.nan)
 
-    Grid sections (glottis to incisors) from the midsagittal distances, then the lip tube of
-    ``lips_velum`` in :data:`LIP_SECTIONS` sections; the nasal branch couples at the velar section
-    nearest the velum's lower end with ``lips_velum.port_area_cm2``.
+
+def lateral_areas(model, shapes: Shapes, xs: np.ndarray, *, teeth: np.ndarray | None = None) -> np.ndarray:
+    """Lateral airway cm² [shape=(n, L)] under the palate at ``xs`` [shape=(n, L)] mm per frame, the
+    ``L`` points ordered from back to front.
+
+    Across the palate at each x (its boundary grid's lateral points, 2 mm apart), outside the
+    central :data:`LATERAL_CENTRE_HALF_WIDTH_MM`, the vertical gap between the palate and what lies
+    below it, less :data:`CONTACT_TOLERANCE_MM`, summed across: the tongue's upper surface, and
+    beyond the tongue's edge on a side where that edge does not touch the palate, the lower teeth's
+    crest (the jaw's boundary grid moved by the jaw; a tongue edge pressed to the palate seals that
+    side). A channel must lead somewhere: the area at a point is at most the smallest area behind
+    it (a running minimum from back to front), so air that the tongue's sides shut off behind the
+    tip cannot reach past it. The tongue's height is interpolated along each gridplane's upper
+    contour (laterally) and then between the two planes whose midlines bracket x. ``teeth``
+    [shape=(L,)] bool marks the points at the teeth (in front of the palate's rugae), where the space
+    beside the tongue is the gap between the upper and the lower teeth whether or not the tongue's
+    edge touches: the tip pressed to the incisors does not seal the sides of the arch. There no
+    running minimum is taken (the caller bounds the channel by the whole airway behind it).
     """
-    lines = grid_lines()
-    d_mm, mid = midsagittal_distances(model, shapes)
+    from synth.model_builder import N_UPPER, plane_start
+
+    planes = np.arange(1, 21)
+    first = np.array([plane_start(int(p)) for p in planes])
+    index = first[:, None] + np.arange(N_UPPER)[None, :]                    # (P, 18)
+    points = shapes.vertices[:, index]                                       # (n, P, 18, 3)
+    n, n_planes = points.shape[:2]
+    mid = N_UPPER // 2
+    plane_x = 0.5 * (points[:, :, mid - 1, 0] + points[:, :, mid, 0])        # (n, P)
+    by_x = np.argsort(plane_x, axis=1)
+    plane_x = np.take_along_axis(plane_x, by_x, 1)
+    points = np.take_along_axis(points, by_x[:, :, None, None], 1)
+    y_contour = points[..., 1].reshape(n * n_planes, -1)
+    z_contour = points[..., 2].reshape(n * n_planes, -1)
+    x_contour = points[..., 0].reshape(n * n_planes, -1)
+    order = np.argsort(y_contour, axis=1)
+    y_contour, z_contour, x_contour = (np.take_along_axis(a, order, 1) for a in (y_contour, z_contour, x_contour))
+    # does each plane's edge (its outermost contour point, per side) touch the palate?
+    edge_gap = _palate_height(model, x_contour[:, [0, -1]], y_contour[:, [0, -1]]) - z_contour[:, [0, -1]]
+    edge_free = (~(edge_gap <= CONTACT_TOLERANCE_MM)).reshape(n, n_planes, 2)   # outside the palate: free
+    gy = np.asarray(model.palate_grid_y, float)
+    ys = gy[np.abs(gy) > LATERAL_CENTRE_HALF_WIDTH_MM]
+    # tongue height per plane at the grid's lateral positions (far below where the plane does not reach)
+    z_at_y = _interp_rows(np.broadcast_to(ys, (n * n_planes, ys.size)), y_contour, z_contour, outside=-100.0)
+    z_at_y = z_at_y.reshape(n, n_planes, ys.size)
+    # between the two planes that bracket each x
+    k = np.clip((plane_x[:, None, :] <= xs[:, :, None]).sum(axis=2) - 1, 0, n_planes - 2)   # (n, L)
+    x0 = np.take_along_axis(plane_x, k, 1)
+    x1 = np.take_along_axis(plane_x, k + 1, 1)
+    u = np.clip((xs - x0) / np.where(x1 > x0, x1 - x0, 1.0), 0.0, 1.0)[..., None]
+    z0 = np.take_along_axis(z_at_y, k[..., None], 1)
+    z1 = np.take_along_axis(z_at_y, k[..., None] + 1, 1)
+    under = (np.minimum(z0, z1) > -99.0) & ((xs >= plane_x[:, :1]) & (xs <= plane_x[:, -1:]))[..., None]
+    tongue = np.where(under, z0 + u * (z1 - z0), -100.0)
+    free = (np.take_along_axis(edge_free, k[..., None], 1) & np.take_along_axis(edge_free, k[..., None] + 1, 1))
+    side_free = np.where(ys[None, None, :] < 0, free[..., :1], free[..., 1:])          # (n, L, Y)
+    at_teeth = np.zeros(xs.shape[1], bool) if teeth is None else np.asarray(teeth, bool)
+    side_free = side_free | at_teeth[None, :, None]
+    teeth = _lower_teeth_crest(model, shapes, xs)[..., None]
+    floor = np.where(under, tongue, np.where(side_free, teeth, np.inf))
+    palate = _palate_height(model, np.broadcast_to(xs[..., None], floor.shape), np.broadcast_to(ys, floor.shape))
+    gap = np.where(np.isfinite(palate) & np.isfinite(floor), np.maximum(palate - floor - CONTACT_TOLERANCE_MM, 0.0), 0.0)
+    area = gap.sum(axis=2) * float(gy[1] - gy[0]) / 100.0
+    inner = ~at_teeth
+    area[:, inner] = np.minimum.accumulate(area[:, inner], axis=1)
+    return area
+
+
+def _lower_teeth_crest(model, shapes: Shapes, xs: np.ndarray) -> np.ndarray:
+    """Height (mm) of the lower teeth's crest (the highest point across the jaw's boundary grid) at
+    ``xs`` [shape=(n, L)] per frame [shape=(n, L)], moved by the jaw (``p' = R p + t``)."""
+    jx = np.asarray(model.jaw_grid_x, float)
+    crest = np.asarray(model.jaw_grid_z, float).max(axis=1)
+    local = np.stack([jx, np.zeros_like(jx), crest], axis=1)                 # (J, 3)
+    world = np.einsum("nij,kj->nki", shapes.jaw_rotation, local) + shapes.jaw_translation[:, None, :]
+    return _interp_rows(xs, world[..., 0], world[..., 2], hold=True)
+
+
+def _interp_rows(x, xp, fp, *, hold: bool = False, outside: float = 0.0):
+    """Row-wise :func:`numpy.interp`: ``x`` [shape=(n, k)], ``xp`` (ascending)/``fp`` [shape=(n, m)];
+    outside ``xp`` the value ``outside``, or with ``hold`` the end values."""
+    idx = np.clip(np.sum(xp[:, None, :] <= x[:, :, None], axis=2) - 1, 0, xp.shape[1] - 2)
+    x0 = np.take_along_axis(xp, idx, 1)
+    x1 = np.take_along_axis(xp, idx + 1, 1)
+    f0 = np.take_along_axis(fp, idx, 1)
+    f1 = np.take_along_axis(fp, idx + 1, 1)
+    u = np.clip((x - x0) / np.where(x1 > x0, x1 - x0, 1.0), 0.0, 1.0)
+    value = f0 + u * (f1 - f0)
+    if hold:
+        return value
+    inside = (x >= xp[:, :1]) & (x <= xp[:, -1:])
+    return np.where(inside, value, outside)
+
+
+def lip_openings_cm2(model, tract) -> np.ndarray:
+    """Cross-sections of the lip tube [shape=(n, LIP_SECTIONS)] cm², incisors to red edges: for each
+    of :data:`LIP_ROWS_FROM_EDGE` (rows of the lips' inner faces counted back from the red edge, the
+    last the red edges themselves) the vertical gap between the upper and the lower lip in every lip
+    column, integrated across the mouth; the outlet is the opening between the red edges."""
+    lips = model.metadata["lips"]
+    columns, rows, edge = int(lips["columns"]), int(lips["rows"]), int(lips["edge_row"])
+    n = tract.n_frames
+    upper = tract.upper_lip.reshape(n, columns, rows, 3)
+    lower = tract.lower_lip.reshape(n, columns, rows, 3)
+    y = np.asarray(tract.lip_column_y_mm, float)
+    out = []
+    for back in LIP_ROWS_FROM_EDGE:
+        if back == 0:
+            gap = np.asarray(tract.lip_gap_profile_mm, float)
+        else:
+            gap = np.maximum(upper[:, :, edge - back, 2] - lower[:, :, edge - back, 2], 0.0)
+        out.append(np.abs(0.5 * (gap[:, 1:] + gap[:, :-1]) * np.diff(y, axis=1)).sum(axis=1) / 100.0)
+    return np.stack(out, axis=1)
+
+
+def area_function(model, shapes: Shapes, tract=None) -> AreaFunction:
+    """The area function of every frame of ``shapes`` (corrected vertices, jaw pose, activations with
+    the lips and velum) [n_frames]; ``tract`` the frames' :class:`synth.anatomy.TractShapes` (made
+    here when ``None``).
+
+    Grid sections glottis to incisors from the midsagittal distances (power law, lateral channels),
+    then the lip tube (:func:`lip_openings_cm2`) over the lips' protrusion in front of the incisor
+    edge; the nasal branch couples at the section in front of the velum's tip with the geometry's
+    port area.
+    """
+    from synth.anatomy import tract_shapes
+
+    tract = tract if tract is not None else tract_shapes(model, shapes)
+    d_mm, mid, low = midsagittal_distances(model, shapes, tract)
+    lines = grid_lines(model)
     alpha = np.array([REGION_COEFFICIENTS[g.region][0] for g in lines])
     beta = np.array([REGION_COEFFICIENTS[g.region][1] for g in lines])
-    d_cm = d_mm / 10.0
-    grid_areas = np.maximum(alpha * np.power(d_cm, beta), MIN_AREA_CM2)
+    grid_areas = alpha * np.power(d_mm / 10.0, beta)
+    # lateral channels under the palate
+    lateral_cols = np.flatnonzero([g.region in LATERAL_REGIONS for g in lines])
+    lateral = np.zeros_like(grid_areas)
+    at_teeth = np.array([lines[c].region == "incisor" for c in lateral_cols])
+    lateral[:, lateral_cols] = lateral_areas(model, shapes, low[:, lateral_cols, 0], teeth=at_teeth)
+    # beside the teeth a channel is no wider than the narrowest stretch of the airway behind it
+    teeth_cols = lateral_cols[at_teeth]
+    behind = np.minimum.accumulate(np.maximum(grid_areas, lateral)[:, lateral_cols[0]:teeth_cols[0]], axis=1)[:, -1]
+    lateral[:, teeth_cols] = np.minimum(lateral[:, teeth_cols], behind[:, None])
+    grid_areas = np.maximum(grid_areas, lateral)
+
+    n = grid_areas.shape[0]
     steps = np.linalg.norm(np.diff(mid, axis=1), axis=-1) / 10.0  # (n, G-1) cm
-    # section k spans half the step before and after grid line k
     grid_lengths = np.empty_like(grid_areas)
     grid_lengths[:, 0] = 0.5 * steps[:, 0]
     grid_lengths[:, 1:-1] = 0.5 * (steps[:, :-1] + steps[:, 1:])
-    # the last grid line (at the incisors) reaches to the incisor edge at x = 0
+    # the last grid line (behind the incisors) reaches to the incisor edge at x = 0
     grid_lengths[:, -1] = 0.5 * steps[:, -1] + np.maximum(mid[:, -1, 0], 0.0) / 10.0
-    grid_lengths = np.maximum(grid_lengths, 0.05)
-
-    n = grid_areas.shape[0]
-    lip_area = np.maximum(np.asarray(lips_velum.lip_area_cm2, float), MIN_AREA_CM2)
-    lip_length = np.asarray(lips_velum.lip_length_cm, float)
-    lip_areas = np.repeat(lip_area[:, None], LIP_SECTIONS, axis=1)
-    lip_lengths = np.repeat((lip_length / LIP_SECTIONS)[:, None], LIP_SECTIONS, axis=1)
-    areas = np.concatenate([grid_areas, lip_areas], axis=1)
-    lengths = np.concatenate([grid_lengths, lip_lengths], axis=1)
+    # the lip tube: incisor edge to the red edges
+    protrusion = np.maximum(np.asarray(tract.lip_protrusion_mm, float), 2.0)
+    lip_areas = lip_openings_cm2(model, tract)
+    lip_lengths = np.repeat((protrusion / 10.0 / LIP_SECTIONS)[:, None], LIP_SECTIONS, axis=1)
+    frac = (np.arange(LIP_SECTIONS) + 0.5) / LIP_SECTIONS
+    lip_mid = np.stack([-protrusion[:, None] * frac[None, :],
+                        np.repeat(mid[:, -1:, 1], LIP_SECTIONS, axis=1)], axis=-1)
+    areas = np.maximum(np.concatenate([grid_areas, lip_areas], axis=1), MIN_AREA_CM2)
+    lengths = np.maximum(np.concatenate([grid_lengths, lip_lengths], axis=1), 0.05)
+    lateral = np.concatenate([lateral, np.zeros((n, LIP_SECTIONS))], axis=1)
     regions = [g.region for g in lines] + ["lips"] * LIP_SECTIONS
-    velum = _velum_section(lines)
-    return AreaFunction(areas_cm2=areas, lengths_cm=lengths, midline_mm=mid, velum_section=velum,
-                        port_area_cm2=np.asarray(lips_velum.port_area_cm2, float),
+    times = shapes.times_s if shapes.times_s is not None else np.arange(n) / 100.0
+    return AreaFunction(areas_cm2=areas, lengths_cm=lengths, midline_mm=np.concatenate([mid, lip_mid], axis=1),
+                        velum_section=velum_section(model), port_area_cm2=np.asarray(tract.port_area_cm2, float),
                         nasal_areas_cm2=NASAL_AREAS_CM2.copy(),
                         nasal_lengths_cm=np.full(NASAL_AREAS_CM2.size, NASAL_SECTION_CM),
-                        times_s=np.asarray(shapes.times_s if shapes.times_s is not None else np.arange(n) / 100.0,
-                                           float),
-                        regions=regions)
+                        times_s=np.asarray(times, float), regions=regions, lateral_cm2=lateral)
 
 
-def _velum_section(lines: list[GridLine]) -> int:
-    """The grid line that points at the velum's lower end (where the port opens into the tract)."""
-    target = PROVISIONAL_UPPER_WALL_MM[1]
+def velum_section(model) -> int:
+    """The grid line that points at the posterior pharyngeal wall level with the velum's tip at rest
+    (where the port opens into the tract)."""
+    from synth.anatomy import _wall_x
+
+    velum = np.asarray(model.tract["velum_vertices"], float)
+    tip_z = float(velum[:, 2].min())
+    target = np.array([float(_wall_x(np.asarray(model.tract["outline_pharynx_wall"], float), tip_z)), tip_z])
     best, best_err = 0, np.inf
-    for k, g in enumerate(lines):
+    for k, g in enumerate(grid_lines(model)):
         w = target - g.origin
         s = float(w @ g.direction)
         err = float(np.linalg.norm(w - s * g.direction)) if s > 0 else np.inf
         if err < best_err:
             best, best_err = k, err
     return best
-
-
-# --------------------------------------------------------------------------------------------------
-# Provisional lips and velum from the timeline (until the speaker model carries them)
-
-PROVISIONAL_ROUNDED_LIPS = {
-    # vowel: (lip opening cm², lip tube length cm). Out-rounded (protruded) /yː uː oː/ have a long
-    # tube, in-rounded (compressed) /ʉː/ a small opening without protrusion; the open rounded vowels
-    # are less rounded. Provisional, until the speaker model has its own lips.
-    "yː": (0.35, 1.8), "ʏ": (0.6, 1.5), "ʉː": (0.25, 1.2), "ɵ": (0.6, 1.3), "øː": (0.6, 1.5),
-    "œ": (1.2, 1.3), "œː": (1.1, 1.3), "oː": (0.3, 1.8), "ɔ": (1.0, 1.5), "uː": (0.2, 1.9),
-    "ʊ": (0.5, 1.6),
-    # Stockholm Swedish long /ɑː/ is back and slightly rounded
-    "ɑː": (2.0, 1.2),
-}
-
-
-def _phone_lips(symbol: str) -> tuple[float | None, float, float]:
-    """(lip area cm² or None = from the jaw, lip length cm, port area cm²) of one phone."""
-    from synth import phoneset
-
-    if symbol == phoneset.PAUSE:
-        return None, LIP_LENGTH_SPREAD_CM, 0.0
-    f = phoneset.features(symbol)
-    base = phoneset.base_symbol(symbol)
-    port = 0.0
-    if f.is_vowel:
-        if base in PROVISIONAL_ROUNDED_LIPS:
-            return (*PROVISIONAL_ROUNDED_LIPS[base], 0.0)
-        return None, LIP_LENGTH_SPREAD_CM, 0.0
-    if f.manner == "nasal":
-        port = 0.6
-    if f.place == "bilabial":
-        return 0.0, LIP_LENGTH_SPREAD_CM, port
-    if f.place == "labiodental":
-        return 0.12, LIP_LENGTH_SPREAD_CM, port
-    if base in ("ɧ",):
-        return 0.5, LIP_LENGTH_ROUNDED_CM, port
-    return None, LIP_LENGTH_SPREAD_CM, port
-
-
-def jaw_lip_area_cm2(jaw_opening: np.ndarray) -> np.ndarray:
-    """Lip opening (cm²) of a phone without its own lip setting: the lower lip rides on the jaw."""
-    return 0.8 + 4.5 * np.asarray(jaw_opening, float)
-
-
-def vowel_lips(vowel: str, jaw_opening: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(lip area cm², lip length cm) [shape=(n,)] of ``vowel`` held at jaw openings ``jaw_opening``."""
-    jaw_opening = np.asarray(jaw_opening, float)
-    area, length, _ = _phone_lips(vowel)
-    lip_area = jaw_lip_area_cm2(jaw_opening) if area is None else np.full(jaw_opening.shape, area)
-    return lip_area, np.full(jaw_opening.shape, length)
-
-
-def provisional_lips_and_velum(timeline: Timeline, times_s: np.ndarray, jaw_opening: np.ndarray) -> LipsAndVelum:
-    """Lip tube and velopharyngeal port per frame from the timeline's phones (provisional articulators).
-
-    Each phone holds its lip area, lip length and port area over its middle; values are interpolated
-    linearly between phone midpoints, so the lips round ahead of a rounded vowel and the port opens
-    ahead of a nasal. A phone without its own lip setting opens the lips with the jaw:
-    ``0.8 + 4.5 * JH`` cm² (``jaw_opening`` [shape=(n_frames,)] the JH activation).
-    """
-    times_s = np.asarray(times_s, float)
-    knots_t, areas, lengths, ports = [], [], [], []
-    for phone in timeline.phones:
-        area, length, port = _phone_lips(phone.phone)
-        d = phone.end - phone.start
-        for t in (phone.start + 0.3 * d, phone.end - 0.3 * d):
-            knots_t.append(t)
-            areas.append(np.nan if area is None else area)
-            lengths.append(length)
-            ports.append(port)
-    if not knots_t:
-        n = times_s.size
-        return LipsAndVelum(jaw_lip_area_cm2(jaw_opening), np.full(n, LIP_LENGTH_SPREAD_CM), np.zeros(n))
-    knots_t = np.asarray(knots_t)
-    areas = np.asarray(areas)
-    from_jaw = np.isnan(areas).astype(float)
-    jaw_at_knots = jaw_lip_area_cm2(np.interp(knots_t, times_s, jaw_opening)) if times_s.size else np.full(knots_t.size, 0.8)
-    held = np.interp(times_s, knots_t, np.where(np.isnan(areas), jaw_at_knots, areas))
-    weight = np.interp(times_s, knots_t, from_jaw)
-    lip_area = weight * jaw_lip_area_cm2(jaw_opening) + (1.0 - weight) * held
-    return LipsAndVelum(lip_area_cm2=lip_area, lip_length_cm=np.interp(times_s, knots_t, lengths),
-                        port_area_cm2=np.interp(times_s, knots_t, ports))

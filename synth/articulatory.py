@@ -29,7 +29,7 @@ ACOUSTIC_FRAME_STEP = 2
 """The acoustics run on every 2nd trajectory frame (50 Hz); formant tracks are interpolated between."""
 NASAL_PORT_CM2 = 0.05
 """Port area above which the nasal pole-zero pair is taken from the computed transfer function."""
-CLOSED_CM2 = 0.005
+CLOSED_CM2 = 0.02
 """A constriction narrower than this (and no open port) is a closure: no formants to hear."""
 FRICATION_FULL_CM2 = 0.5
 FRICATION_NONE_CM2 = 1.5
@@ -45,44 +45,67 @@ class TractAnalysis:
 
     trajectories: Trajectories
     shapes: object
-    lips_velum: object
+    tract: object
+    """:class:`synth.anatomy.TractShapes` (lips, velum, port) of the analysed frames."""
     area: object
     formants: object
     """:class:`synth.acoustics.Formants` at the acoustic frames (``formants.times_s``)."""
 
 
 def analyse_tract(trajectories: Trajectories, timeline: Timeline | None = None, *, model=None,
-                  frame_step: int = 1, lips_velum=None) -> TractAnalysis:
-    """Trajectories (and the timeline that made them) -> shapes, area functions and formants, on every
+                  frame_step: int = 1) -> TractAnalysis:
+    """Trajectories -> shapes, lips and velum, area functions and formants, on every
     ``frame_step``-th trajectory frame (the voice uses :data:`ACOUSTIC_FRAME_STEP`).
 
-    ``model`` a TongueModel, a path or ``None`` (shipped speaker). ``lips_velum`` overrides the
-    provisional lips and velum (:func:`synth.area.provisional_lips_and_velum`, which needs the
-    timeline; without one the lips follow the jaw and the port stays closed).
+    ``model`` a TongueModel, a path or ``None`` (shipped speaker). The lips and the velum are the
+    speaker model's (:func:`synth.anatomy.tract_shapes`), moved by the trajectories' LA LW LP VO
+    columns; ``timeline`` is not needed (kept for callers that pass it).
     """
     from synth.acoustics import formants
-    from synth.area import (LIP_LENGTH_SPREAD_CM, LipsAndVelum, area_function, jaw_lip_area_cm2,
-                            provisional_lips_and_velum)
+    from synth.anatomy import tract_shapes
+    from synth.area import area_function
     from synth.collision import resolve_collisions
     from synth.model import deform
     from synth.pipeline import _load_model
 
+    del timeline
     model = _load_model(model)
     step = max(1, int(frame_step))
     values = trajectories.values[::step]
     times = trajectories.times_s[::step]
-    shapes = resolve_collisions(model, deform(model, values))
+    shapes = resolve_collisions(model, deform(model, values, times, parameters=trajectories.parameters, warn=False))
     shapes.times_s = times
-    jaw = values[:, 0]
-    if lips_velum is None:
-        if timeline is not None and timeline.phones:
-            lips_velum = provisional_lips_and_velum(timeline, times, jaw)
-        else:
-            n = values.shape[0]
-            lips_velum = LipsAndVelum(jaw_lip_area_cm2(jaw), np.full(n, LIP_LENGTH_SPREAD_CM), np.zeros(n))
-    area = area_function(model, shapes, lips_velum)
-    return TractAnalysis(trajectories=trajectories, shapes=shapes, lips_velum=lips_velum, area=area,
-                         formants=formants(area))
+    tract = tract_shapes(model, shapes)
+    area = area_function(model, shapes, tract)
+    return TractAnalysis(trajectories=trajectories, shapes=shapes, tract=tract, area=area, formants=formants(area))
+
+
+ANALYSIS_CHUNK_FRAMES = 500
+"""Trajectory frames analysed at a time by the voice (:func:`tract_formants`): the shapes, lips and
+area functions of one chunk are dropped before the next is made, so memory does not grow with the
+utterance (the frames are independent: the result does not depend on the chunk size)."""
+
+
+def tract_formants(trajectories: Trajectories, *, model=None, frame_step: int = ACOUSTIC_FRAME_STEP,
+                   chunk_frames: int = ANALYSIS_CHUNK_FRAMES):
+    """(:class:`synth.acoustics.Formants`, port area cm² [shape=(n,)]) of every ``frame_step``-th
+    trajectory frame, computed :data:`ANALYSIS_CHUNK_FRAMES` trajectory frames at a time and joined;
+    equal to :func:`analyse_tract`'s ``formants`` and ``area.port_area_cm2``."""
+    from synth.acoustics import join_formants
+    from synth.pipeline import _load_model
+
+    model = _load_model(model)
+    step = max(1, int(frame_step))
+    chunk = max(step, (int(chunk_frames) // step) * step)
+    parts, ports = [], []
+    for lo in range(0, trajectories.n_frames, chunk):
+        frames = slice(lo, min(lo + chunk, trajectories.n_frames))
+        part = Trajectories(times_s=trajectories.times_s[frames], values=trajectories.values[frames],
+                            parameters=trajectories.parameters)
+        analysis = analyse_tract(part, model=model, frame_step=step)
+        parts.append(analysis.formants)
+        ports.append(analysis.area.port_area_cm2)
+    return join_formants(parts), np.concatenate(ports) if ports else np.zeros(0)
 
 
 def _fill_gaps(times: np.ndarray, values: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -173,19 +196,17 @@ def frication_offset_db(timeline: Timeline, times_s: np.ndarray, constriction_cm
 
 
 def articulatory_tracks(timeline: Timeline, sample_rate: int, *, model=None, rules=None,
-                        trajectories: Trajectories | None = None, lips_velum=None, rule_set=None):
-    """(ControlTracks, TractAnalysis): the formant voice's tracks with the filter computed from the tract."""
+                        trajectories: Trajectories | None = None, rule_set=None):
+    """(ControlTracks, Formants): the formant voice's tracks with the filter computed from the tract
+    (the tract analysed in chunks, :func:`tract_formants`)."""
     from synth.formant import control_tracks, load_formant_rules
     from synth.trajectory import build_trajectories
 
     rules = rules or (rule_set.formants if rule_set is not None else load_formant_rules())
     if trajectories is None:
         trajectories = build_trajectories(timeline, rules=rule_set)
-    analysis = analyse_tract(trajectories, timeline, model=model, frame_step=ACOUSTIC_FRAME_STEP,
-                             lips_velum=lips_velum)
+    fm, port = tract_formants(trajectories, model=model)
     tracks = control_tracks(timeline, sample_rate, rules)
-    fm = analysis.formants
-    port = np.interp(fm.times_s, analysis.area.times_s, analysis.area.port_area_cm2)
     computed = synthesis_formants(fm, port, rules.settings["FNP"])
     t = tracks.frame_times_s
     interp = lambda column: np.interp(t, fm.times_s, column)  # noqa: E731
@@ -196,17 +217,16 @@ def articulatory_tracks(timeline: Timeline, sample_rate: int, *, model=None, rul
     tracks.parallel_hz = np.stack([interp(computed["parallel"][:, k]) for k in range(3)], axis=1)
     offset = frication_offset_db(timeline, t, interp(fm.constriction_cm2))
     tracks.frication_db = _OffsetCurve(tracks.frication_db, t, offset)
-    return tracks, analysis
+    return tracks, fm
 
 
 def articulatory_voice(timeline: Timeline, *, sample_rate: int = 22050, model=None,
-                       trajectories: Trajectories | None = None, lips_velum=None, rules=None) -> np.ndarray:
+                       trajectories: Trajectories | None = None, rules=None) -> np.ndarray:
     """Speak ``timeline`` with the voice computed from the vocal tract's shape.
 
     ``rules`` a :class:`rules.ruleset.RuleSet` (``None``: the shipped rules); ``trajectories``
-    (default: built from the timeline) and ``lips_velum`` (a
-    :class:`synth.area.LipsAndVelum` at every ``ACOUSTIC_FRAME_STEP``-th trajectory frame; default
-    from the timeline) let a caller move the articulators. Returns float32 mono samples
+    (default: built from the timeline) let a caller move the articulators (tongue, jaw, lips,
+    velum). Returns float32 mono samples
     [shape=(round(timeline.duration_s * sample_rate),)], deterministic.
     """
     from rules.ruleset import resolve
@@ -216,5 +236,5 @@ def articulatory_voice(timeline: Timeline, *, sample_rate: int = 22050, model=No
     sample_rate = check_voice_input(timeline, sample_rate)
     rule_set = resolve(rules)
     tracks, _ = articulatory_tracks(timeline, sample_rate, model=model, rules=rule_set.formants,
-                                    trajectories=trajectories, lips_velum=lips_velum, rule_set=rule_set)
+                                    trajectories=trajectories, rule_set=rule_set)
     return synthesise(tracks, rule_set.formants)

@@ -25,7 +25,7 @@ import numpy as np
 
 from synth import phoneset
 from synth.errors import IntraoralError
-from synth.types import PARAMETERS
+from synth.types import PARAMETERS, TONGUE_PARAMETERS
 
 TABLE_FILE = Path(__file__).resolve().parents[1] / "rules" / "vowel_formants.tsv"
 WEIGHTS = np.array([2.0, 1.0, 0.3])
@@ -105,24 +105,32 @@ def hvd_midpoint(vowel: str) -> tuple[np.ndarray, object]:
     return np.array([np.interp(middle, traj.times_s, traj.values[:, g]) for g in range(len(PARAMETERS))]), timeline
 
 
+def vowel_articulators(vowel: str) -> np.ndarray:
+    """The articulators other than the tongue and jaw (lips, velum) at the midpoint of ``vowel`` in
+    /hVd/ [shape=(P - 6,)], in :data:`PARAMETERS` order after the first six."""
+    activations, _ = hvd_midpoint(vowel)
+    return activations[len(TONGUE_PARAMETERS):]
+
+
 def static_formants(model, activations: np.ndarray, vowel: str, *, chunk: int = 1024) -> np.ndarray:
-    """F1..F3 [shape=(n, 3)] Hz computed from static articulations ``activations`` [shape=(n, 6)] with
-    the lips of ``vowel`` and the velopharyngeal port closed (NaN where a peak is missing, and where
-    the tract is closed: a section narrower than :data:`OPEN_TRACT_CM2`)."""
+    """F1..F3 [shape=(n, 3)] Hz computed from static articulations ``activations`` [shape=(n, 6)]
+    (JH TB TD TT TA TW) with the lips and velum of ``vowel`` at its /hVd/ midpoint (the lip geometry
+    of the speaker model, which the jaw carries) (NaN where a peak is missing, and where the tract is
+    closed: a section narrower than :data:`OPEN_TRACT_CM2`)."""
     from synth.acoustics import formants
-    from synth.area import LipsAndVelum, area_function, vowel_lips
+    from synth.area import area_function
     from synth.collision import resolve_collisions
     from synth.model import deform
 
-    activations = np.atleast_2d(np.asarray(activations, float))
+    activations = np.atleast_2d(np.asarray(activations, float))[:, :len(TONGUE_PARAMETERS)]
+    others = vowel_articulators(vowel)
     out = np.full((activations.shape[0], 3), np.nan)
     for lo in range(0, activations.shape[0], chunk):
         part = activations[lo:lo + chunk]
-        shapes = resolve_collisions(model, deform(model, part))
+        full = np.hstack([part, np.broadcast_to(others, (part.shape[0], others.size))])
+        shapes = resolve_collisions(model, deform(model, full, parameters=PARAMETERS, warn=False))
         shapes.times_s = np.arange(part.shape[0]) / 100.0
-        area_cm2, length_cm = vowel_lips(vowel, part[:, 0])
-        lips = LipsAndVelum(area_cm2, length_cm, np.zeros(part.shape[0]))
-        area = area_function(model, shapes, lips)
+        area = area_function(model, shapes)
         fm = formants(area)
         closed = area.areas_cm2.min(axis=1) < OPEN_TRACT_CM2
         out[lo:lo + chunk] = np.where(closed[:, None], np.nan, fm.frequencies_hz[:, :3])
@@ -150,15 +158,28 @@ class VowelFit:
     notes: list = field(default_factory=list)
 
 
-def _iy_class_filter(model):
-    """Candidate filter keeping /iː/'s EPG contact class (both sides touched, no central closure)."""
+CONTEXT_MARGIN = 0.05
+"""A vowel's contact class must also hold with TB and TD this much higher: in context the dorsum
+overshoots the /hVd/ midpoint a little (towards a velar or palatal consonant), and a vowel that only
+just stays open closes the palate there (contacts found /ʉː/ closing row 8 in every context)."""
+
+
+def vowel_class_filter(model, vowel: str):
+    """Candidate filter keeping ``vowel``'s EPG contact class (``rules/contacts.rules``: no complete
+    closure anywhere; /iː/ also both sides touched) at the candidate and with TB and TD raised by
+    :data:`CONTEXT_MARGIN` (the class of /iː/, which asks for contact, at the candidate only)."""
     from synth.tuning import ElectrodeLayout, contact_class_ok, model_evaluator
 
     evaluate = model_evaluator(model)
     layout = ElectrodeLayout.of_model(model)
+    raise_dorsum = np.zeros(len(TONGUE_PARAMETERS))
+    raise_dorsum[[TONGUE_PARAMETERS.index("TB"), TONGUE_PARAMETERS.index("TD")]] = CONTEXT_MARGIN
 
     def keep(candidates: np.ndarray) -> np.ndarray:
-        return contact_class_ok("iː", evaluate(candidates), layout)
+        ok = contact_class_ok(vowel, evaluate(candidates), layout)
+        if vowel != "iː":
+            ok = ok & contact_class_ok(vowel, evaluate(candidates + raise_dorsum[None, :]), layout)
+        return ok
 
     return keep
 
@@ -171,12 +192,12 @@ def vowel_bounds(model) -> np.ndarray:
     from rules.loader import load_target_rules
     from synth.tuning import TRACK_LIMIT
 
-    bounds = np.array(model.parameter_ranges, dtype=float)
+    bounds = np.array(model.parameter_ranges, dtype=float)[:len(TONGUE_PARAMETERS)]
     for block in load_target_rules().blocks:
         phones = block.header.selector.phones if block.header.selector.kind == "phones" else ()
         if not phones or any(p == phoneset.PAUSE or phoneset.is_vowel(p) for p in phones):
             continue
-        for g, name in enumerate(PARAMETERS):
+        for g, name in enumerate(TONGUE_PARAMETERS):
             target = block.targets.get(name)
             if target is None or target.onset is None or target.resistance >= 1.0:
                 continue
@@ -185,7 +206,7 @@ def vowel_bounds(model) -> np.ndarray:
                 bounds[g, 0] = max(bounds[g, 0], (-TRACK_LIMIT - r * own) / (1.0 - r))
                 bounds[g, 1] = min(bounds[g, 1], (TRACK_LIMIT - r * own) / (1.0 - r))
     # the retroflexes keep the most retracted tip of the corpus (a vowel goes no further back than -0.85)
-    ta = PARAMETERS.index("TA")
+    ta = TONGUE_PARAMETERS.index("TA")
     bounds[ta, 0] = max(bounds[ta, 0], -0.85)
     bounds[:, 1] = np.maximum(bounds[:, 1], bounds[:, 0])
     return bounds
@@ -197,7 +218,7 @@ def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quic
     docstring)."""
     ranges = vowel_bounds(model) if bounds is None else bounds
     low, high = ranges[:, 0], ranges[:, 1]
-    start = np.clip(start, low, high)
+    start = np.clip(np.asarray(start, float)[:len(TONGUE_PARAMETERS)], low, high)
     rng = np.random.default_rng(SEED + sum(map(ord, vowel)))
     target_hz = np.asarray(target.formants_hz, float)
 
@@ -210,10 +231,11 @@ def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quic
         return candidates, err
 
     draws = RANDOM_DRAWS // (3 if quick else 1)
-    candidates = np.vstack([start[None, :], low + (high - low) * rng.random((draws, len(PARAMETERS)))])
+    candidates = np.vstack([start[None, :], low + (high - low) * rng.random((draws, len(TONGUE_PARAMETERS)))])
     candidates, err = score(candidates)
     best = candidates[int(np.argmin(err))]
-    offsets = np.stack(np.meshgrid(*[[-1.0, 0.0, 1.0]] * len(PARAMETERS), indexing="ij"), axis=-1).reshape(-1, 6)
+    offsets = np.stack(np.meshgrid(*[[-1.0, 0.0, 1.0]] * len(TONGUE_PARAMETERS), indexing="ij"),
+                       axis=-1).reshape(-1, len(TONGUE_PARAMETERS))
     for step in (GRID_STEPS[::2] if quick else GRID_STEPS):
         candidates, err = score(best[None, :] + step * offsets)
         best = candidates[int(np.argmin(err))]
@@ -259,7 +281,7 @@ def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: i
     def write(values: dict[str, np.ndarray]) -> None:
         from rules.ruleset import forget_default_rules
 
-        rewrite_targets(path, {v: {p: (round(float(x), 3), None) for p, x in zip(PARAMETERS, t)}
+        rewrite_targets(path, {v: {p: (round(float(x), 3), None) for p, x in zip(TONGUE_PARAMETERS, t)}
                                for v, t in values.items()})
         forget_default_rules()  # the stages read the shipped rules through the cached RuleSet
 
@@ -267,11 +289,11 @@ def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: i
     for _ in range(iterations):
         for f in fits:
             achieved, _ = hvd_midpoint(f.vowel)
-            targets[f.vowel] = _clip_to_ranges(model, targets[f.vowel] + (f.best - achieved))
+            targets[f.vowel] = _clip_to_ranges(model, targets[f.vowel] + (f.best - achieved[:len(TONGUE_PARAMETERS)]))
         write(targets)
     if "a" in targets:
         fitted = targets["a"]
-        previous = np.array([old.get("a", {}).get(p, (v, None))[0] for p, v in zip(PARAMETERS, fitted)])
+        previous = np.array([old.get("a", {}).get(p, (v, None))[0] for p, v in zip(TONGUE_PARAMETERS, fitted)])
         for keep in (1.0, 0.75, 0.5, 0.25, 0.0):
             if keep < 1.0:
                 write({"a": keep * fitted + (1.0 - keep) * previous})
@@ -320,7 +342,7 @@ def run_fit_formants(args) -> int:
     bounds = vowel_bounds(model)
     for vowel in vowels:
         start, _ = hvd_midpoint(vowel)
-        keep = _iy_class_filter(model) if vowel == "iː" else None
+        keep = vowel_class_filter(model, vowel)
         fits.append(fit_vowel(model, vowel, table[vowel], start, quick=args.quick, candidate_filter=keep,
                               bounds=bounds))
     notes = []

@@ -100,22 +100,24 @@ def test_moving_jaw_and_tongue_body_in_a_trajectory_file_moves_the_audio_formant
     assert backed[1] < base[1] * 0.85, (base, backed)         # the tongue body backed lowers F2
 
 
-def test_rounding_the_lips_lowers_f2_and_f3_of_iy():
-    from synth.area import LIP_LENGTH_ROUNDED_CM, provisional_lips_and_velum
-    from synth.articulatory import ACOUSTIC_FRAME_STEP
+def test_rounding_the_lips_in_a_trajectory_file_lowers_f2_and_f3_of_iy(tmp_path):
+    """/iː/ with the lips of /yː/ written into its trajectory file (LA LW LP): the lip geometry of the
+    speaker model, hence the area function, hence the sound change."""
+    from synth.types import PARAMETERS
 
     timeline = hvd_timeline("iː")
     vowel = _phone(timeline, "iː")
-    traj = build_trajectories(timeline)
-    times = traj.times_s[::ACOUSTIC_FRAME_STEP]
-    spread = provisional_lips_and_velum(timeline, times, traj.values[::ACOUSTIC_FRAME_STEP, 0])
-    rounded = provisional_lips_and_velum(timeline, times, traj.values[::ACOUSTIC_FRAME_STEP, 0])
-    inside = (times >= vowel.start + 0.02) & (times <= vowel.end - 0.02)
-    rounded.lip_area_cm2[inside] = 0.35
-    rounded.lip_length_cm[inside] = LIP_LENGTH_ROUNDED_CM
     lo, hi = _middle(vowel)
-    f_spread = formants_by_lpc(articulatory_voice(timeline, trajectories=traj, lips_velum=spread), SR, lo, hi)
-    f_round = formants_by_lpc(articulatory_voice(timeline, trajectories=traj, lips_velum=rounded), SR, lo, hi)
+
+    def lips(aperture, width, protrusion):
+        def edit(traj):
+            inside = (traj.times_s >= vowel.start + 0.02) & (traj.times_s <= vowel.end - 0.02)
+            for name, value in (("LA", aperture), ("LW", width), ("LP", protrusion)):
+                traj.values[inside, PARAMETERS.index(name)] = value
+        return _trajectory_file_round_trip(tmp_path, timeline, edit)
+
+    f_spread = formants_by_lpc(articulatory_voice(timeline, trajectories=lips(0.3, 0.85, -0.3)), SR, lo, hi)
+    f_round = formants_by_lpc(articulatory_voice(timeline, trajectories=lips(-0.2, -0.75, 0.85)), SR, lo, hi)
     # towards /yː/: F2 and F3 lower (Fant 1973: 2190 -> 2060 Hz, 3150 -> 2675 Hz)
     assert f_round[1] < f_spread[1] * 0.97 and f_round[2] < f_spread[2] * 0.97, (f_spread, f_round)
 
