@@ -761,6 +761,12 @@ class Renderer:
         return {"upper_lip": rest.upper_lip[0], "lower_lip": rest.lower_lip[0]}
 
     @property
+    def diagram(self):
+        """The sagittal view's :class:`render.diagram.SagittalDiagram` (its parts, where it puts
+        them in the picture), or ``None`` in the other views."""
+        return self._diagram
+
+    @property
     def needs_outlines(self) -> bool:
         """Whether :meth:`render` draws moving parts of the speaker's vocal tract from per-frame
         ``outlines`` (the lips and velum of the sagittal diagram, the lips' surfaces of the
