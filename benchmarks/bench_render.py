@@ -24,6 +24,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+# as `intraoral` does (cli.py): OpenBLAS's idle threads spin after every product and take the
+# CPUs llvmpipe draws with (before numpy is imported, which reads it once)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 

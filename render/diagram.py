@@ -572,6 +572,17 @@ def jaw_matrix_2d(jaw_R: np.ndarray, jaw_t: np.ndarray) -> np.ndarray:
     return m
 
 
+def sparse_rows(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A matrix [shape=(k, n)] with few non-zeros per row as (column index, weight) pairs, each
+    [shape=(k, m)] (m: the most non-zeros of a row; padded with weight 0 on column 0)."""
+    a = np.asarray(matrix, dtype=np.float64)
+    width = max(1, int((a != 0).sum(axis=1).max()))
+    index = np.argsort(a == 0, axis=1, kind="stable")[:, :width]  # each row's non-zero columns first
+    weight = np.take_along_axis(a, index, axis=1)
+    index = np.where(weight != 0, index, 0)
+    return index.astype(np.intp), weight.astype(np.float32)
+
+
 def _mat3_bytes(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()  # column-major
 
@@ -647,6 +658,7 @@ class SagittalDiagram:
         if tongue is not None:
             section, matrix, base = tongue
             self._tongue_matrix = matrix.astype(np.float32)
+            self._section_terms = sparse_rows(matrix)
             parts += [section] + ([base] if base is not None else [])
         self.parts = self._in_drawing_order(parts)
         self.needs_outlines = rest is not None
@@ -683,9 +695,7 @@ class SagittalDiagram:
 
     def part_points(self, pose: Pose) -> list[np.ndarray]:
         """Every part's points [shape=(n, 2)] mm as drawn in ``pose`` (in :attr:`parts` order)."""
-        section = None
-        if self._tongue_matrix is not None:
-            section = (self._tongue_matrix @ np.asarray(pose.vertices, dtype=np.float32))[:, [0, 2]]
+        section = self.section_points(pose.vertices)
         out = []
         for p in self.parts:
             if p.follows == "moving":
@@ -695,6 +705,16 @@ class SagittalDiagram:
             else:
                 out.append(p.points)
         return out
+
+    def section_points(self, vertices: np.ndarray) -> np.ndarray | None:
+        """The tongue's cut face [shape=(k, 2)] (x, z) mm for its vertices [shape=(n_vertices, 3)]
+        mm (``None`` for a model without one). Each point blends a few vertices: a gather and a
+        weighted sum, not a dense product (BLAS threads woken every frame fight llvmpipe's)."""
+        if self._tongue_matrix is None:
+            return None
+        index, weight = self._section_terms
+        v = np.asarray(vertices, dtype=np.float32)[:, [0, 2]]
+        return np.einsum("ij,ijk->ik", weight, v[index])
 
     def framing_points(self, model) -> np.ndarray:
         """(x, z) points [shape=(n, 2)] mm the picture must hold: every part at rest, at both ends
@@ -780,29 +800,47 @@ class SagittalDiagram:
         rest = np.asarray(self.model.rest_vertices, dtype=np.float32)
         self.draw(rest, np.eye(3), np.zeros(3), self._rest, parts=slice(0, self.static_prefix))
 
-    def draw(self, vertices: np.ndarray, jaw_R, jaw_t, outlines: dict | None = None, *,
-             skip_static_prefix: bool = False, parts: slice | None = None) -> None:
-        """Draw every part, back to front, into the bound framebuffer (depth test off).
-        ``outlines`` the moving outlines of this frame (see :class:`Pose`); ``None`` draws the
-        lips and velum at rest. ``skip_static_prefix`` leaves out the parts that
-        :meth:`draw_static_prefix` drew (the framebuffer starts as a copy of them); ``parts`` draws
-        only those."""
-        mgl = self._moderngl
-        self.ctx.disable(mgl.DEPTH_TEST | mgl.CULL_FACE | mgl.BLEND)
-        if parts is None:
-            parts = slice(self.static_prefix if skip_static_prefix else 0, len(self._buffers))
+    def pose(self, vertices: np.ndarray, jaw_R, jaw_t, outlines: dict | None = None) -> tuple[int, int, int, int]:
+        """Put the moving parts in this frame's pose (their vertex buffers written, the jaw's
+        transform kept for :meth:`draw_parts`) and return the pixel box (column, row, width,
+        height; row 0 at the top) that holds every moving part's fill and outline. ``outlines`` the
+        moving outlines of this frame (see :class:`Pose`); ``None`` puts the lips and velum at rest."""
         if outlines is None and self.needs_outlines:
             outlines = self._rest
         pose = Pose(vertices, jaw_matrix_2d(jaw_R, jaw_t), outlines)
-        placements = {"static": np.eye(3), "moving": np.eye(3), "jaw": pose.jaw}
-        section = None
-        if self._tongue_matrix is not None:
-            section = (self._tongue_matrix @ np.asarray(vertices, dtype=np.float32))[:, [0, 2]]
+        self._jaw_placement = pose.jaw
+        section = self.section_points(vertices)
+        lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+        for b in self._buffers:
+            part = b.part
+            if part.follows == "static":
+                continue
+            if part.follows == "moving":
+                points = np.asarray(part.move(pose, section), dtype=np.float64)
+                b.update(points)
+            else:  # the jaw's parts: their rest polygon, moved (for the box only)
+                points = part.points @ pose.jaw[:2, :2].T + pose.jaw[:2, 2]
+            lo, hi = np.minimum(lo, points.min(axis=0)), np.maximum(hi, points.max(axis=0))
+        if not np.all(np.isfinite(lo)):
+            return (0, 0, 0, 0)
+        corners = self.to_pixels(np.array([lo, hi]))
+        # an outline's mitred joints reach up to 1.43 widths off the line, multisamples one pixel
+        pad = 1.5 * self.outline_px + 2.0
+        c0, r0 = np.floor(corners.min(axis=0) - pad).astype(int)
+        c1, r1 = np.ceil(corners.max(axis=0) + pad).astype(int)
+        c0, r0 = max(c0, 0), max(r0, 0)
+        c1, r1 = min(c1, self.width), min(r1, self.height)
+        return (int(c0), int(r0), int(max(c1 - c0, 0)), int(max(r1 - r0, 0)))
+
+    def draw_parts(self, parts: slice) -> None:
+        """Draw the parts ``parts`` (a slice of :attr:`parts`), back to front, into the bound
+        framebuffer (depth test off), the moving ones as :meth:`pose` left them."""
+        mgl = self._moderngl
+        self.ctx.disable(mgl.DEPTH_TEST | mgl.CULL_FACE | mgl.BLEND)
+        placements = {"static": np.eye(3), "moving": np.eye(3), "jaw": self._jaw_placement}
         current = None
         for b in self._buffers[parts]:
             part = b.part
-            if part.follows == "moving":
-                b.update(part.move(pose, section))
             if part.follows != current:
                 model_bytes = _mat3_bytes(placements[part.follows])
                 self.fill_program["u_model"].write(model_bytes)
@@ -813,3 +851,15 @@ class SagittalDiagram:
                 b.fill.render(mgl.TRIANGLES)
             if b.outline is not None:
                 b.outline.render(mgl.LINES_ADJACENCY)
+
+    def draw(self, vertices: np.ndarray, jaw_R, jaw_t, outlines: dict | None = None, *,
+             skip_static_prefix: bool = False, parts: slice | None = None) -> None:
+        """Draw every part, back to front, into the bound framebuffer (depth test off).
+        ``outlines`` the moving outlines of this frame (see :class:`Pose`); ``None`` draws the
+        lips and velum at rest. ``skip_static_prefix`` leaves out the parts that
+        :meth:`draw_static_prefix` drew (the framebuffer starts as a copy of them); ``parts`` draws
+        only those."""
+        if parts is None:
+            parts = slice(self.static_prefix if skip_static_prefix else 0, len(self._buffers))
+        self.pose(vertices, jaw_R, jaw_t, outlines)
+        self.draw_parts(parts)

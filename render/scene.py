@@ -362,6 +362,16 @@ def check_view(view: str) -> str:
     return view
 
 
+def _union_box(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """The smallest (x, y, width, height) box holding two such boxes (an empty one adds nothing)."""
+    boxes = [box for box in (a, b) if box[2] > 0 and box[3] > 0]
+    if not boxes:
+        return (0, 0, 0, 0)
+    x0, y0 = min(box[0] for box in boxes), min(box[1] for box in boxes)
+    x1, y1 = max(box[0] + box[2] for box in boxes), max(box[1] + box[3] for box in boxes)
+    return (x0, y0, x1 - x0, y1 - y0)
+
+
 def _matrix_bytes(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()  # GLSL is column-major
 
@@ -424,6 +434,7 @@ class Renderer:
             from .diagram import SagittalDiagram
 
             self._diagram = SagittalDiagram(ctx, model, self.width, self.height)
+            self._kept_picture, self._kept_box = None, (0, 0, 0, 0)
             # The fixed parts drawn before anything moves (the head's skin, the airway, the
             # pharyngeal wall, the nasal cavity: most of the picture's area) are drawn once, here;
             # each frame starts from a copy of them instead of a cleared picture.
@@ -661,14 +672,7 @@ class Renderer:
         if vertices.shape != (self.n_vertices, 3):
             raise ValueError(f"vertices: expected shape ({self.n_vertices}, 3), got {vertices.shape}")
         if self._diagram is not None:
-            self._target.use()
-            ctx.viewport = (0, 0, self.width, self.height)
-            if self._background is not None:
-                ctx.copy_framebuffer(self._target, self._background)
-            else:
-                ctx.clear(*self.background, 1.0, depth=1.0)
-            self._diagram.draw(vertices, jaw_R, jaw_t, outlines, skip_static_prefix=self._background is not None)
-            return self._read_back(contacts, caption)
+            return self._render_diagram(vertices, jaw_R, jaw_t, outlines, contacts, caption)
         jaw = np.eye(4)
         jaw[:3, :3] = np.asarray(jaw_R, dtype=np.float64).reshape(3, 3)
         jaw[:3, 3] = np.asarray(jaw_t, dtype=np.float64).reshape(3)
@@ -747,6 +751,46 @@ class Renderer:
 
         return self._read_back(contacts, caption)
 
+    def _render_diagram(self, vertices, jaw_R, jaw_t, outlines, contacts, caption) -> np.ndarray:
+        """The sagittal diagram's picture, redrawn only where it can have changed.
+
+        Outside the box that holds the moving parts in this frame and in the one before, the
+        picture is the static parts' alone, the same in both frames: the box is restored from the
+        static layer, drawn, resolved from the multisamples and read back; the rest of the picture
+        is kept from before (on llvmpipe every step costs in proportion to the pixels it touches).
+        The pixels are those of a whole redraw (the scissor only leaves pixels alone)."""
+        ctx = self.ctx
+        diagram = self._diagram
+        box = diagram.pose(vertices, jaw_R, jaw_t, outlines)
+        if self._kept_picture is None:
+            dirty = (0, 0, self.width, self.height)
+        else:
+            dirty = _union_box(box, self._kept_box)
+        self._kept_box = box
+        self._target.use()
+        ctx.viewport = (0, 0, self.width, self.height)
+        if dirty[2] and dirty[3]:
+            # rows of the flipped projection run top first, so the scissor's y is the picture's row
+            self._target.scissor = dirty
+            if self._background is not None:
+                ctx.copy_framebuffer(self._target, self._background)
+            else:
+                ctx.clear(*self.background, 1.0, depth=1.0)
+            diagram.draw_parts(slice(diagram.static_prefix if self._background is not None else 0,
+                                     len(diagram.parts)))
+            if self.samples:
+                ctx.copy_framebuffer(self._resolve, self._target)
+            self._target.scissor = None
+            source = self._resolve if self.samples else self._target
+            if self._kept_picture is None:
+                self._kept_picture = np.empty((self.height, self.width, 3), np.uint8)
+            x, y, w, h = dirty
+            region = bytearray(w * h * 3)
+            source.read_into(region, viewport=dirty, components=3, alignment=1)
+            self._kept_picture[y:y + h, x:x + w] = np.frombuffer(region, np.uint8).reshape(h, w, 3)
+        picture = self._kept_picture.copy()  # the caller keeps it; the next frame changes the kept one
+        return self._overlay(picture, contacts, caption)
+
     @staticmethod
     def _rest_lips(model) -> dict[str, np.ndarray] | None:
         """The lips' surfaces at rest (name -> [shape=(k, 3)] mm), or ``None`` without a vocal tract."""
@@ -800,6 +844,10 @@ class Renderer:
         data = bytearray(self.width * self.height * 3)
         source.read_into(data, components=3, alignment=1)
         picture = np.frombuffer(data, dtype=np.uint8).reshape(self.height, self.width, 3)
+        return self._overlay(picture, contacts, caption)
+
+    def _overlay(self, picture: np.ndarray, contacts, caption) -> np.ndarray:
+        """``picture`` with the palatogram inset (in its layout) and the caption painted on it."""
         if self._inset is not None:
             self._inset.paint(picture, contacts)
         if caption:

@@ -181,3 +181,27 @@ def test_still_from_the_cli_shows_the_lips_inset_and_caption_of_that_moment(tmp_
         painter.paint(expected, track.runs_at([t])[0])
         assert np.abs(image[:inset.y0].astype(int) - expected[:inset.y0]).max() <= 1, t
     assert np.abs(p_teaching[:40] - a_teaching[:40]).sum() > 0
+
+
+def test_redrawing_only_the_moving_box_gives_the_pictures_of_a_whole_redraw(words):
+    # each frame redraws the box round the moving parts (this frame's and the last one's) and
+    # keeps the rest: over a stretch of /ama/ with the jaw, lips, velum and tongue moving, every
+    # picture equals the one drawn from scratch
+    from render.frames import video_frames
+
+    ama = words["ama"]
+    with Renderer(ama.model, size=SIZE, view="sagittal") as r:
+        kept = [frame.copy() for frame in video_frames(ama.model, ama.shapes, ama.epg, fps=50, renderer=r)]
+        boxes = []
+        for k in range(len(kept)):
+            r._kept_picture = None  # forget the last picture: draw the whole of this one
+            assert np.array_equal(r.render(*_pose_of(ama, k / 50, r)), kept[k]), k
+            boxes.append(r._kept_box)
+    assert len(kept) > 20
+    assert len({box for box in boxes}) > 5 and all(0 < w * h < 0.6 * SIZE[0] * SIZE[1] for _, _, w, h in boxes)
+
+
+def _pose_of(result, t, renderer):
+    s = resample(result.shapes, result.epg, np.array([t]))
+    outlines = outlines_at(renderer, result.shapes, s.times_s, s)[0]
+    return s.vertices[0], s.jaw_rotation[0], s.jaw_translation[0], None, (), outlines
