@@ -156,7 +156,8 @@ def emit(args, text: str) -> None:
 def add_rules_argument(parser: argparse.ArgumentParser) -> None:
     """``--rules DIR``: a folder whose rule files replace the shipped ones (see rules/README.md)."""
     parser.add_argument("--rules", metavar="DIR", help="folder of rule files; each one found there (front end, "
-                        "durations, targets, lags, formants) replaces the shipped one")
+                        "durations, targets, lags, formants, articulators, contact classes, vowel formants, "
+                        "phone-label tables) replaces the shipped one")
 
 
 def rule_set(args):
@@ -187,7 +188,7 @@ def read_timing(args, path):
     from synth.formats import read_timeline
 
     return read_timeline(path, phone_map=getattr(args, "phone_map", None),
-                         strict_phones=getattr(args, "strict_phones", False))
+                         strict_phones=getattr(args, "strict_phones", False), rules=rule_set(args))
 
 
 def register_timing(sub, parent) -> None:
@@ -228,7 +229,7 @@ def register_timing(sub, parent) -> None:
     p.set_defaults(run=run_plot)
 
     p = sub.add_parser("rules", parents=[parent], help="check every rule file (front end, timing, trajectories, "
-                                                     "formants)")
+                                                     "formants, contacts, vowel formants, phone labels)")
     p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files to check")
     p.set_defaults(run=run_rules)
 
@@ -375,6 +376,7 @@ def register_formats(sub, parent) -> None:
     p.add_argument("--format", choices=("json", "textgrid", "textgrid-short", "pho"), default=None,
                    help="timeline output format (default: from OUTPUT's extension)")
     add_phone_label_arguments(p)
+    add_rules_argument(p)
     p.set_defaults(run=run_convert)
 
 
@@ -382,7 +384,7 @@ def run_convert(args) -> int:
     from synth.formats import convert_file
 
     kind = convert_file(args.input, args.output, fmt=args.format, phone_map=args.phone_map,
-                        strict_phones=args.strict_phones)
+                        strict_phones=args.strict_phones, rules=rule_set(args))
     info(args, f"wrote {kind} to {args.output}")
     return 0
 
@@ -550,6 +552,8 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
     p.add_argument("--quick", action="store_true", help="a lighter search for quick looks")
     p.add_argument("--write", action="store_true", help="write the tuned vowel targets into the target rule file")
+    p.add_argument("--rules", metavar="DIR", help="folder whose vowel_formants.tsv gives the target formants "
+                   "(the fit starts from and writes to the shipped targets.rules)")
     p.set_defaults(run=run_fit_formants)
 
     fit.set_defaults(run=_missing_subcommand(fit, "fit command"))
@@ -599,7 +603,7 @@ def run_fit_epg(args) -> int:
 def run_fit_formants(args) -> int:
     from synth.vowel_fit import run_fit_formants as run
 
-    return run(args)
+    return run(args, rule_set(args))
 
 
 def run_ema(args) -> int:
@@ -1009,6 +1013,16 @@ def register_batch(sub, parent) -> None:
     p.set_defaults(run=run_batch)
 
 
+def start_batch_worker(workers_on_this_machine: int) -> None:
+    """The start of a batch worker process: its environment (Mesa's thread count,
+    :func:`synth.batch.worker_environment`), set here at the process's entry, not by a stage; a
+    value the user set already is kept."""
+    from synth.batch import worker_environment
+
+    for name, value in worker_environment(workers_on_this_machine).items():
+        os.environ.setdefault(name, value)
+
+
 def run_batch(args) -> int:
     from synth.batch import SUMMARY, Options, parse_formats, run_batch as batch
 
@@ -1024,7 +1038,7 @@ def run_batch(args) -> int:
 
         create_context().release()
     summary = batch(args.manifest, args.output, options, workers=args.workers, engine=args.engine,
-                    address=args.address, progress=not getattr(args, "quiet", False))
+                    address=args.address, progress=not getattr(args, "quiet", False), worker_setup=start_batch_worker)
     log = Path(args.output) / SUMMARY
     info(args, f"{summary.done} rows made, {summary.skipped} complete already, {summary.failed} failed "
                f"(see {log})")

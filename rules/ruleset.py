@@ -25,10 +25,14 @@ FRONT_END_FILES = ("onsets.txt", "repair.txt", "stress.txt", "accent.txt", "infl
 """Rule files of the front end (text -> syllabified phones)."""
 STAGE_FILES = ("articulators.txt", "durations.rules", "targets.rules", "lags.rules", "formants.rules")
 """Rule files of timing, trajectories and the formant voice."""
+LABEL_FILES = ("ipa.txt", "notation-arpabet.tsv", "notation-xsampa.tsv", "phonemap-mfa-swedish.tsv")
+"""Tables that turn the phone labels of other phone sets in timing files into Swedish phones."""
+REFERENCE_FILES = ("contacts.rules", "vowel_formants.tsv")
+"""What the checks and tuners measure against: contact classes (EPG) and vowel formants."""
 FIXED_FILES = ("phones.txt", "symbols.tsv")
 """The phone set and the symbol map: shared by every stage, model and file format, so a rules
 folder cannot replace them (a copy there is refused with a clear message)."""
-RULE_FILES = FIXED_FILES + FRONT_END_FILES + STAGE_FILES
+RULE_FILES = FIXED_FILES + FRONT_END_FILES + STAGE_FILES + LABEL_FILES + REFERENCE_FILES
 """Every rule file the project reads."""
 
 
@@ -70,6 +74,13 @@ class RuleSet:
     articulators: object = None
     """The articulator table (``articulators.txt``, :class:`rules.articulators.ArticulatorTable`):
     the parameters ``targets.rules`` and ``lags.rules`` may name, the columns of trajectories."""
+    phone_labels: object = None
+    """The label tables (``ipa.txt``, ``notation-*.tsv``, ``phonemap-mfa-swedish.tsv``:
+    :class:`synth.phonemap.LabelTables`) that read other phone sets' labels in timing files."""
+    contacts: object = None
+    """The contact classes of ``contacts.rules`` (:class:`synth.contacts.ContactRules`)."""
+    vowel_formants: Mapping = None
+    """``vowel_formants.tsv``: ``{vowel: synth.vowel_fit.VowelTarget}`` (F1-F3 Hz, source)."""
 
     @classmethod
     def load(cls, folder: str | os.PathLike | None = None) -> "RuleSet":
@@ -113,6 +124,13 @@ class RuleSet:
             "formants.rules": lambda: f"{len(f.phones)} phones, {len(f.settings)} settings",
             "articulators.txt": lambda: f"{len(self.articulators)} articulators "
                                         f"({', '.join(dict.fromkeys(a.group for a in self.articulators))})",
+            "ipa.txt": lambda: f"{len(self.phone_labels.foreign)} phones of other languages",
+            "notation-arpabet.tsv": lambda: f"{len(self.phone_labels.arpabet)} ARPABET labels",
+            "notation-xsampa.tsv": lambda: f"{len(self.phone_labels.xsampa)} X-SAMPA labels",
+            "phonemap-mfa-swedish.tsv": lambda: f"{len(self.phone_labels.mfa_swedish.entries)} MFA labels",
+            "contacts.rules": lambda: f"{len(self.contacts.classes)} contact classes, "
+                                      f"{len(self.contacts.rules)} phone rules",
+            "vowel_formants.tsv": lambda: f"{len(self.vowel_formants)} vowels",
         }
         return [(self.paths[name], summary[name]()) for name in RULE_FILES]
 
@@ -141,8 +159,8 @@ def _paths(folder) -> dict[str, Path]:
         if (folder / name).is_file():
             raise IntraoralError(f"{folder / name}: the phone set and symbol map are shared by every stage, "
                                  f"model and file format; a rules folder cannot replace {name} (remove it)")
-    for name in FRONT_END_FILES + STAGE_FILES:
-        if (folder / name).is_file():
+    for name in RULE_FILES:
+        if name not in FIXED_FILES and (folder / name).is_file():
             paths[name] = folder / name
     return paths
 
@@ -156,10 +174,13 @@ def read_rule_file(path: Path) -> str:
 
 def _parse_all(folder: Path | None, paths: dict[str, Path]) -> RuleSet:
     from rules.loader import parse_duration_rules, parse_lag_rules, parse_target_rules
+    from synth.contacts import parse_contact_rules
     from synth.formant import parse_formant_rules
     from synth.normalise import parse_abbreviations
+    from synth.phonemap import parse_label_tables
     from synth.syllabify import (parse_accent_rules, parse_inflection_rules, parse_onsets, parse_repairs,
                                  parse_stress_endings)
+    from synth.vowel_fit import parse_vowel_table
 
     _phone_table()  # the phone set first: every other file is checked against it
     _symbol_map()
@@ -189,6 +210,9 @@ def _parse_all(folder: Path | None, paths: dict[str, Path]) -> RuleSet:
         lags=parsed("lags.rules", lambda path, text: parse_lag_rules(path, text, names=names)),
         formants=parsed("formants.rules", parse_formant_rules, text_first=True),
         articulators=table,
+        phone_labels=parse_label_tables({name: (paths[name], read_rule_file(paths[name])) for name in LABEL_FILES}),
+        contacts=parsed("contacts.rules", parse_contact_rules),
+        vowel_formants=MappingProxyType(parsed("vowel_formants.tsv", parse_vowel_table)),
     )
 
 

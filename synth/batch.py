@@ -24,7 +24,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Callable, Iterable, Iterator
 
 from synth.errors import IntraoralError
 
@@ -327,7 +327,8 @@ class Summary:
 
 
 def run_batch(manifest: str | os.PathLike, outdir: str | os.PathLike, options: Options, *, workers: int = 1,
-              engine: str = "local", address: str | None = None, progress: bool = False) -> Summary:
+              engine: str = "local", address: str | None = None, progress: bool = False,
+              worker_setup: Callable[[int], None] | None = None) -> Summary:
     """Make every row of ``manifest`` into ``outdir``; return the counts.
 
     Rows whose outputs all exist are skipped; each finished row's line (``id``, ``status`` ok,
@@ -335,6 +336,8 @@ def run_batch(manifest: str | os.PathLike, outdir: str | os.PathLike, options: O
     it finishes. ``engine`` ``local`` runs ``workers`` processes here (``workers=1``: this process);
     ``dask`` sends the rows to the Dask distributed scheduler at ``address`` (or to a cluster of
     ``workers`` processes started here on the loopback address when none is given).
+    ``worker_setup(workers on that machine)`` runs first in every worker process (a picklable
+    function of the program's entry, e.g. one that applies :func:`worker_environment`).
     """
     manifest, outdir = Path(manifest), Path(outdir)
     if engine not in ENGINES:
@@ -374,7 +377,7 @@ def run_batch(manifest: str | os.PathLike, outdir: str | os.PathLike, options: O
                     record({"id": row.id, "line": row.line, "status": "failed", "seconds": 0.0, "error": str(exc)})
         bar = _progress_bar(len(jobs)) if progress else None
         try:
-            for report in _reports(jobs, engine=engine, workers=workers, address=address):
+            for report in _reports(jobs, engine=engine, workers=workers, address=address, setup=worker_setup):
                 if report["status"] == "ok":
                     _store(outdir, report)
                 record(report)
@@ -404,28 +407,28 @@ def _store(outdir: Path, report: dict) -> None:
         write_bytes_atomic(outdir / f"{report['id']}.{kind}", data)
 
 
-def _reports(jobs: list[dict], *, engine: str, workers: int, address: str | None) -> Iterator[dict]:
+def _reports(jobs: list[dict], *, engine: str, workers: int, address: str | None, setup) -> Iterator[dict]:
     """Each job's report as it finishes (in the order they finish)."""
     if not jobs:
         return
     if engine == "dask":
         from synth.cluster import dask_reports
 
-        yield from dask_reports(jobs, make_row, workers=workers, address=address)
+        yield from dask_reports(jobs, make_row, workers=workers, address=address, worker_setup=setup)
     elif workers == 1:
         for job in jobs:
             yield make_row(job)
     else:
-        yield from _pool_reports(jobs, workers)
+        yield from _pool_reports(jobs, workers, setup)
 
 
-def _pool_reports(jobs: list[dict], workers: int) -> Iterator[dict]:
+def _pool_reports(jobs: list[dict], workers: int, setup) -> Iterator[dict]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     context = multiprocessing.get_context("spawn")  # no OpenGL or thread state inherited from here
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context,
-                             initializer=worker_setup, initargs=(workers,)) as pool:
+                             initializer=setup, initargs=(workers,) if setup else ()) as pool:
         futures = [pool.submit(make_row, job) for job in jobs]
         try:
             for future in as_completed(futures):
@@ -436,9 +439,13 @@ def _pool_reports(jobs: list[dict], workers: int) -> Iterator[dict]:
             raise
 
 
-def worker_setup(workers_on_this_machine: int) -> None:
-    """In a new worker process: share the CPUs between the workers. Each llvmpipe context draws
-    with one thread per CPU by default; with several workers those threads would only contend."""
-    cpus = os.cpu_count() or 1
-    if workers_on_this_machine > 1 and "LP_NUM_THREADS" not in os.environ:
-        os.environ["LP_NUM_THREADS"] = str(max(1, cpus // workers_on_this_machine))
+def worker_environment(workers_on_this_machine: int, cpus: int | None = None) -> dict[str, str]:
+    """The environment variables a worker process should start with to share the ``cpus`` (default:
+    this machine's) between the workers: each llvmpipe context draws with one thread per CPU by
+    default (Mesa reads ``LP_NUM_THREADS`` when the context is made); with several workers those
+    threads would only contend. The program's entry applies them (the stages never write the
+    environment)."""
+    cpus = cpus or os.cpu_count() or 1
+    if workers_on_this_machine <= 1:
+        return {}
+    return {"LP_NUM_THREADS": str(max(1, cpus // workers_on_this_machine))}

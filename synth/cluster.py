@@ -30,10 +30,11 @@ def _distributed():
 
 
 def dask_reports(jobs: list[dict], function: Callable[[dict], dict], *, workers: int,
-                 address: str | None) -> Iterator[dict]:
+                 address: str | None, worker_setup: Callable[[int], None] | None = None) -> Iterator[dict]:
     """``function(job)`` for every job on the Dask scheduler at ``address`` (``tcp://host:port``),
     or on a cluster of ``workers`` processes started here on 127.0.0.1 when ``address`` is None;
-    yields the results as they finish. The workers must have intraoral installed."""
+    yields the results as they finish. The workers must have intraoral installed. ``worker_setup(n)``
+    runs first on each worker, ``n`` being the number of workers on its host."""
     distributed = _distributed()
     cluster = None
     try:
@@ -49,12 +50,11 @@ def dask_reports(jobs: list[dict], function: Callable[[dict], dict], *, workers:
             close_cluster(cluster)
         raise IntraoralError(f"--address {address}: cannot reach the Dask scheduler ({exc})") from None
     try:
-        from synth.batch import worker_setup
-
         hosts = Counter(info.get("host") for info in client.scheduler_info()["workers"].values())
         for host, count in hosts.items():
             on_host = [w for w, info in client.scheduler_info()["workers"].items() if info.get("host") == host]
-            client.run(worker_setup, count, workers=on_host)
+            if worker_setup is not None:
+                client.run(worker_setup, count, workers=on_host)
         futures = client.map(function, jobs, pure=False)
         for future in distributed.as_completed(futures):
             yield future.result()

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rules.loader import (Header, RuleRef, Token, _at, _cached, _expect_end, _Index, _number, _parse_header,
+from rules.loader import (Header, RuleRef, Token, _at, _expect_end, _Index, _number, _parse_header,
                           _Source)
 from synth.errors import IntraoralError
 from synth.tuning import ElectrodeLayout
@@ -346,9 +346,12 @@ def parse_contact_rules(path: Path, text: str) -> ContactRules:
     return ContactRules(src.path, classes, rules)
 
 
-def load_contact_rules(path=None) -> ContactRules:
-    """Parse a ``contacts.rules`` (default: the shipped file); cached until edited."""
-    return _cached(parse_contact_rules, "contacts.rules", path)
+def load_contact_rules(rules=None) -> ContactRules:
+    """The contact classes of ``rules`` (a :class:`rules.ruleset.RuleSet`; ``None``: the shipped
+    rules), parsed from its ``contacts.rules`` when the RuleSet was made."""
+    from rules.ruleset import resolve
+
+    return resolve(rules).contacts
 
 
 # --------------------------------------------------------------------------------------------------
@@ -543,7 +546,7 @@ def run_battery(contexts: list[Context] | None = None, rates=RATES, *, model=Non
     contexts = context_battery() if contexts is None else contexts
     model = load_model() if model is None else model
     grid = Grid.of_model(model)
-    rules = rules or load_contact_rules()
+    rules = rules or load_contact_rules(rule_set)
     build = trajectories_for or build_trajectories
     runs = []
     for rate in rates:
@@ -609,7 +612,7 @@ def battery_table(rows: list[BatteryRow], *, failures_only: bool = False) -> str
 def run_contacts_command(args, rule_set=None) -> int:
     """``intraoral contacts``: run the battery and print the table; exit 1 when a class fails.
     ``rule_set`` (a :class:`rules.ruleset.RuleSet`) times and moves the phones; the contact classes
-    are ``contacts.rules`` of ``--rules DIR`` when it has one, else the shipped file."""
+    are the RuleSet's (``contacts.rules`` of ``--rules DIR`` when it has one, else the shipped file)."""
     import sys
 
     from synth.model import load_model
@@ -628,13 +631,9 @@ def run_contacts_command(args, rule_set=None) -> int:
         contexts = [c for c in contexts if any(q.rstrip("ː") in wanted or q in wanted for q in c.word.phones)]
         if not contexts:
             raise IntraoralError(f"--phones {args.phones}: no context of the battery has these phones")
-    from pathlib import Path
-
     from synth.trajectory import build_trajectories
 
-    folder = getattr(args, "rules", None)
-    own = Path(folder) / "contacts.rules" if folder else None
-    contact_rules = load_contact_rules(own if own is not None and own.is_file() else None)
+    contact_rules = load_contact_rules(rule_set)
     rows = run_battery(contexts, rates, model=model, rules=contact_rules, rule_set=rule_set,
                        trajectories_for=lambda timeline: build_trajectories(timeline, rules=rule_set))
     if args.phones:

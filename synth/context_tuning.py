@@ -105,7 +105,7 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
                                 window_frames)
     from synth.trajectory import TrajectoryClampWarning, half_cosine, piece_table, timeline_slots
 
-    contact_rules = contact_rules or load_contact_rules()
+    contact_rules = contact_rules or load_contact_rules(rule_set)
     target_rules = targets or load_target_rules()
     if ranges is None:
         from synth.ema import parameter_ranges

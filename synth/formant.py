@@ -27,7 +27,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import lfilter
 
 from synth import phoneset
 from synth.errors import IntraoralError
@@ -680,6 +679,8 @@ class _FixedFilter:
         self.zi = np.zeros(max(len(self.a), len(self.b)) - 1)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
+        from scipy.signal import lfilter  # scipy.signal takes seconds to import: only when sound is made
+
         y, self.zi = lfilter(self.b, self.a, x, zi=self.zi)
         return y
 

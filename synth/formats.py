@@ -468,7 +468,7 @@ def _timeline_from_json_data(data, text: str, path, labeler: PhoneLabeler | None
     if "phones" not in data:
         word_times = _recognised_words(data, f, path, text)
         if word_times is not None:
-            return timeline_from_word_times(word_times, path, end_s=audio_s)
+            return timeline_from_word_times(word_times, path, end_s=audio_s, rules=labeler.rules)
     phone_items = f.list(data, "phones", True)
     word_items = f.list(data, "words", False)
     syllable_items = f.list(data, "syllables", False)
@@ -650,7 +650,7 @@ def _timeline_format(path: Path, fmt: str | None) -> str:
 
 
 def read_timeline(path: str | os.PathLike, *, phone_map: str | os.PathLike | None = None,
-                  strict_phones: bool = False, audio_s: float | None = None) -> Timeline:
+                  strict_phones: bool = False, audio_s: float | None = None, rules=None) -> Timeline:
     """Read a timeline from ``.json``, ``.TextGrid`` or ``.pho`` (by extension, any case).
 
     Times in seconds. Labels may be IPA, X-SAMPA or SAMPA, or of another phone set (see
@@ -659,11 +659,12 @@ def read_timeline(path: str | os.PathLike, *, phone_map: str | os.PathLike | Non
     :class:`~synth.phonemap.PhoneMapWarning`, or are refused with ``strict_phones``. Word timings
     without phones (a words tier only; JSON ``words``, faster-whisper or WhisperX output) get their
     phones from the front end (:mod:`synth.word_timing`) and, given the audio's length ``audio_s``,
-    a closing pause to it. Pauses come back as ``_``. Raises :class:`IntraoralError` ``"file:line(:column): what was expected"`` for any
+    a closing pause to it. Pauses come back as ``_``. ``rules`` (a :class:`rules.ruleset.RuleSet`,
+    ``None`` for the shipped one) gives the label tables and the front end of word timings. Raises :class:`IntraoralError` ``"file:line(:column): what was expected"`` for any
     malformed input.
     """
     path = Path(path)
-    labeler = PhoneLabeler(phone_map, strict_phones)
+    labeler = PhoneLabeler(phone_map, strict_phones, rules=rules)
     fmt = _timeline_format(path, None)
     data = _read_bytes(path)
     if fmt == "textgrid":  # Praat's own rules: binary or text, UTF-16/UTF-8/ISO-8859-1
@@ -683,7 +684,7 @@ def parse_timeline_text(text: str, fmt: str, path="<text>", *, labeler: PhoneLab
     map), and warns once about labels it mapped to the nearest Swedish phones."""
     if fmt == "json":
         def build(data):
-            attempt = PhoneLabeler(labeler.phone_map, labeler.strict) if labeler else PhoneLabeler()
+            attempt = PhoneLabeler(labeler.phone_map, labeler.strict, rules=labeler.rules) if labeler else PhoneLabeler()
             result = _timeline_from_json_data(data, text, path, attempt, audio_s)
             return result, attempt
         timeline, used = _build_from_json(text, path, build)
@@ -741,7 +742,8 @@ def _timeline_from_textgrid(grid: TextGrid, path, labeler: PhoneLabeler | None =
                  if iv.text.strip() and exact_phone(iv.text.strip()) != PAUSE]
         if not words:
             raise IntraoralError(f"{located(path, roles['words'].line)}: tier {roles['words'].name!r} has no words")
-        return timeline_from_word_times(words, path, end_s=max(roles["words"].xmax, audio_s or 0.0))
+        return timeline_from_word_times(words, path, end_s=max(roles["words"].xmax, audio_s or 0.0),
+                                        rules=labeler.rules)
     if "phones" not in roles:
         # Tolerate other names: the unnamed tier with the most intervals holds the phones.
         if not unnamed:
@@ -1321,16 +1323,16 @@ def _json_is_timeline(path: Path) -> bool:
 
 
 def convert_file(input_path: str | os.PathLike, output_path: str | os.PathLike, fmt: str | None = None, *,
-                 phone_map: str | os.PathLike | None = None, strict_phones: bool = False) -> str:
+                 phone_map: str | os.PathLike | None = None, strict_phones: bool = False, rules=None) -> str:
     """Convert a timeline file (json/TextGrid/pho) or a trajectory file (csv/json/npz) by extension.
 
     Returns ``"timeline"`` or ``"trajectories"``. A .json input is a timeline when it has ``phones``
-    (or ``words`` and no trajectory keys); ``phone_map``/``strict_phones`` as for :func:`read_timeline`.
+    (or ``words`` and no trajectory keys); ``phone_map``/``strict_phones``/``rules`` as for :func:`read_timeline`.
     """
     source, target = Path(input_path), Path(output_path)
     suffix, out_suffix = source.suffix.lower(), target.suffix.lower()
     if suffix in (".textgrid", ".pho") or (suffix == ".json" and _json_is_timeline(source)):
-        timeline = read_timeline(source, phone_map=phone_map, strict_phones=strict_phones)
+        timeline = read_timeline(source, phone_map=phone_map, strict_phones=strict_phones, rules=rules)
         if fmt is None and out_suffix not in _TIMELINE_SUFFIXES:
             raise IntraoralError(f"{target}: a timeline converts to .json, .TextGrid or .pho, not "
                                  f"{target.suffix or '(no extension)'!r}")

@@ -25,12 +25,13 @@ import os
 import re
 import warnings
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
-from rules import read_rule_text, rule_file
+from typing import Mapping
+
 from synth.errors import IntraoralError, located
-from synth.phoneset import LENGTH_MARK, PAUSE, PhoneFeatures, feature_table, lengthen, phone_table
+from synth.phoneset import (BACKNESSES, HEIGHTS, LENGTH_MARK, PAUSE, PhoneFeatures, lengthen, parse_feature_table,
+                            phone_table)
 
 BUILTIN_MAPS = ("arpabet", "xsampa", "mfa-swedish")
 """Names ``--phone-map`` accepts instead of a file."""
@@ -43,8 +44,8 @@ _OTHER_DIACRITICS = ("ˈˌˑʲʷˠˤ˞ʼ\u0329\u030d\u032f\u0303\u0325\u030a\u03
 _GLIDE_AS_OFFGLIDE = {"j": "ɪ", "w": "ʊ", "ɥ": "ʏ"}
 """A glide after a vowel in one label is the diphthong's second part: MFA's ``aj`` is ``a`` + ``ɪ``."""
 
-_HEIGHT = ("close", "near-close", "close-mid", "mid", "open-mid", "near-open", "open")
-_BACKNESS = ("front", "central", "back")
+_HEIGHT = HEIGHTS
+_BACKNESS = BACKNESSES
 _PLACE = {"bilabial": 0.0, "labiodental": 1.0, "dental": 2.0, "alveolar": 3.0, "postalveolar": 3.5,
           "retroflex": 4.0, "alveolopalatal": 4.5, "palatal": 5.0, "velar": 6.0, "uvular": 7.0,
           "pharyngeal": 8.0, "glottal": 9.0}
@@ -144,30 +145,67 @@ def load_phone_map(source: str | os.PathLike) -> PhoneMap:
     return parse_phone_map(text, path)
 
 
-@lru_cache(maxsize=1)
-def mfa_swedish_map() -> PhoneMap:
-    """The shipped map of the Montreal Forced Aligner's Swedish labels (``rules/phonemap-mfa-swedish.tsv``)."""
-    name = "phonemap-mfa-swedish.tsv"
-    return parse_phone_map(read_rule_text(name), rule_file(name), "mfa-swedish")
+@dataclass(frozen=True)
+class LabelTables:
+    """The shipped (or ``--rules DIR``) tables that read other phone sets' labels: a field of the
+    :class:`rules.ruleset.RuleSet` (``rules.phone_labels``)."""
+
+    arpabet: Mapping[str, str]
+    """``notation-arpabet.tsv``: ARPABET label -> IPA."""
+    xsampa: Mapping[str, str]
+    """``notation-xsampa.tsv``: X-SAMPA label -> IPA."""
+    mfa_swedish: PhoneMap
+    """``phonemap-mfa-swedish.tsv``: the Montreal Forced Aligner's Swedish labels."""
+    foreign: Mapping[str, PhoneFeatures]
+    """``ipa.txt``: features of IPA phones outside the Swedish set."""
 
 
-@lru_cache(maxsize=4)
-def notation_table(name: str) -> dict[str, str]:
+def parse_label_tables(files: Mapping[str, tuple[Path, str]]) -> LabelTables:
+    """The label tables from ``{file name: (path, text)}`` of ``ipa.txt``, ``notation-arpabet.tsv``,
+    ``notation-xsampa.tsv`` and ``phonemap-mfa-swedish.tsv``; errors name file:line:column."""
+    from types import MappingProxyType
+
+    return LabelTables(
+        arpabet=MappingProxyType(parse_notation_table(*files["notation-arpabet.tsv"])),
+        xsampa=MappingProxyType(parse_notation_table(*files["notation-xsampa.tsv"])),
+        mfa_swedish=parse_phone_map(files["phonemap-mfa-swedish.tsv"][1], files["phonemap-mfa-swedish.tsv"][0],
+                                    "mfa-swedish"),
+        foreign=MappingProxyType(parse_feature_table(*files["ipa.txt"])),
+    )
+
+
+def label_tables(rules=None) -> LabelTables:
+    """The label tables of ``rules`` (a RuleSet; ``None``: the shipped rules)."""
+    from rules.ruleset import resolve
+
+    return resolve(rules).phone_labels
+
+
+def mfa_swedish_map(rules=None) -> PhoneMap:
+    """The map of the Montreal Forced Aligner's Swedish labels (``rules/phonemap-mfa-swedish.tsv``)."""
+    return label_tables(rules).mfa_swedish
+
+
+def notation_table(name: str, rules=None) -> Mapping[str, str]:
     """A notation -> IPA table (``arpabet`` or ``xsampa``: ``rules/notation-NAME.tsv``)."""
-    file_name = f"notation-{name}.tsv"
-    path = rule_file(file_name)
+    return getattr(label_tables(rules), name)
+
+
+def parse_notation_table(path, text: str) -> dict[str, str]:
+    """Parse a notation table: per line a label, a tab (or spaces) and one IPA symbol."""
     table: dict[str, str] = {}
-    for number, match, raw in _map_lines(read_rule_text(file_name)):
+    for number, match, raw in _map_lines(text):
         if match is None or len(match.group(2).split()) != 1:
-            raise IntraoralError(f"{located(path, number, 1)}: expected 'label<TAB>IPA', found {raw.strip()!r}")
+            column = len(raw) - len(raw.lstrip()) + 1 if match is None else match.start(2) + 1
+            raise IntraoralError(f"{located(path, number, column)}: expected 'label<TAB>IPA', found {raw.strip()!r}")
         if match.group(1) in table:
-            raise IntraoralError(f"{located(path, number, 1)}: {match.group(1)!r} is listed twice")
+            raise IntraoralError(f"{located(path, number, match.start(1) + 1)}: {match.group(1)!r} is listed twice")
         table[match.group(1)] = match.group(2).strip()
     return table
 
 
-def _arpabet_ipa(label: str) -> str | None:
-    table = notation_table("arpabet")
+def _arpabet_ipa(label: str, tables: LabelTables) -> str | None:
+    table = tables.arpabet
     core = label.upper()
     if core in table:
         return table[core]
@@ -176,17 +214,17 @@ def _arpabet_ipa(label: str) -> str | None:
     return None
 
 
-def _is_arpabet_file(labels: list[str]) -> bool:
+def _is_arpabet_file(labels: list[str], tables: LabelTables) -> bool:
     """Every (non-empty) label is ARPABET and at least one cannot be Swedish (stress digit, AA...)."""
     spoken = [label.strip() for label in labels if label.strip() and _exact(label.strip()) != PAUSE]
-    if not spoken or any(_arpabet_ipa(label) is None or not label.isupper() for label in spoken):
+    if not spoken or any(_arpabet_ipa(label, tables) is None or not label.isupper() for label in spoken):
         return False
     return any(label[-1] in "012" or (len(label) > 1 and _exact(label) is None) for label in spoken)
 
 
-def _xsampa_ipa(label: str) -> str | None:
+def _xsampa_ipa(label: str, tables: LabelTables) -> str | None:
     """IPA for an X-SAMPA label of up to two symbols (each may carry ':'), else None."""
-    table = notation_table("xsampa")
+    table = tables.xsampa
     longest = max(len(k) for k in table)
     parts: list[str] = []
     position = 0
@@ -210,11 +248,6 @@ def _xsampa_ipa(label: str) -> str | None:
 # Nearest Swedish phone by features
 
 
-@lru_cache(maxsize=1)
-def _foreign_features() -> dict[str, PhoneFeatures]:
-    return feature_table("ipa.txt")
-
-
 def _place_distance(a: str, b: str) -> float:
     if a == "labial-velar" or b == "labial-velar":  # w: the lips are what shows (Swedes say v for w)
         other = b if a == "labial-velar" else a
@@ -236,11 +269,12 @@ def feature_distance(a: PhoneFeatures, b: PhoneFeatures) -> float:
     return _place_distance(a.place, b.place) + manner + 0.3 * (a.voicing != b.voicing) + length
 
 
-def nearest_swedish_phone(symbol: str) -> str | None:
-    """The Swedish phone nearest to an IPA ``symbol`` of ``rules/ipa.txt`` (``ː`` for length), else None."""
+def nearest_swedish_phone(symbol: str, rules=None) -> str | None:
+    """The Swedish phone nearest to an IPA ``symbol`` of ``rules/ipa.txt`` (``ː`` for length), else None
+    (``rules``: a RuleSet, ``None`` for the shipped one)."""
     long = symbol.endswith(LENGTH_MARK)
     base = symbol[:-1] if long else symbol
-    foreign = _foreign_features().get(base) or phone_table().get(base)  # ɔː: a Swedish quality, made long
+    foreign = label_tables(rules).foreign.get(base) or phone_table().get(base)  # ɔː: a Swedish quality, made long
     if foreign is None:
         return None
     if long:
@@ -256,9 +290,9 @@ def nearest_swedish_phone(symbol: str) -> str | None:
     return best
 
 
-def _segments(ipa: str) -> list[str] | None:
+def _segments(ipa: str, foreign: Mapping[str, PhoneFeatures]) -> list[str] | None:
     """Split an IPA string into known symbols (each with an optional ``ː``), longest match first."""
-    known = set(phone_table()) | set(_foreign_features()) | {PAUSE}
+    known = set(phone_table()) | set(foreign) | {PAUSE}
     longest = max(len(k) for k in known)
     parts: list[str] = []
     position = 0
@@ -277,32 +311,34 @@ def _segments(ipa: str) -> list[str] | None:
     return parts
 
 
-def _is_vowel_symbol(symbol: str) -> bool:
+def _is_vowel_symbol(symbol: str, foreign: Mapping[str, PhoneFeatures]) -> bool:
     base = symbol.rstrip(LENGTH_MARK)
-    feats = phone_table().get(symbol) or phone_table().get(base) or _foreign_features().get(base)
+    feats = phone_table().get(symbol) or phone_table().get(base) or foreign.get(base)
     return feats is not None and feats.is_vowel
 
 
-def nearest_phones(ipa: str) -> tuple[str, ...] | None:
-    """Swedish phones for an IPA label outside the set: one phone, or a diphthong's two; else None."""
+def nearest_phones(ipa: str, rules=None) -> tuple[str, ...] | None:
+    """Swedish phones for an IPA label outside the set: one phone, or a diphthong's two; else None
+    (``rules``: a RuleSet, ``None`` for the shipped one)."""
+    foreign = label_tables(rules).foreign
     cleaned = "".join(ch for ch in ipa if ch not in _OTHER_DIACRITICS and ch not in _TONE_LETTERS
                       and ch not in _MFA_DETAIL)
-    parts = _segments(cleaned) if cleaned else None
+    parts = _segments(cleaned, foreign) if cleaned else None
     if not parts or len(parts) > 2:
         return None
     if len(parts) == 2:
         first, second = parts
-        if not _is_vowel_symbol(first):
+        if not _is_vowel_symbol(first, foreign):
             return None
         if second in _GLIDE_AS_OFFGLIDE:
             parts = [first, _GLIDE_AS_OFFGLIDE[second]]
-        elif not _is_vowel_symbol(second):
+        elif not _is_vowel_symbol(second, foreign):
             return None
     phones = []
     for part in parts:
         # IPA here: an ASCII symbol means its IPA sound (e is close-mid), not the SAMPA label 'e' (ɛ)
         phone = (part if part in phone_table() else None) or (None if part.isascii() else _exact(part))
-        phone = phone or nearest_swedish_phone(part)
+        phone = phone or nearest_swedish_phone(part, rules)
         if phone is None or phone == PAUSE:
             return None
         phones.append(phone)
@@ -318,7 +354,8 @@ class PhoneLabeler:
     """Resolves the phone labels of one timing file (see the module docstring for the order).
 
     ``phone_map`` is a :class:`PhoneMap`, a file path or a name of :data:`BUILTIN_MAPS`; ``strict``
-    refuses labels outside the Swedish set instead of mapping them to the nearest Swedish phone.
+    refuses labels outside the Swedish set instead of mapping them to the nearest Swedish phone;
+    ``rules`` (a :class:`rules.ruleset.RuleSet`, ``None`` for the shipped one) gives the label tables.
     """
 
     phone_map: PhoneMap | str | os.PathLike | None = None
@@ -327,9 +364,11 @@ class PhoneLabeler:
     """Labels mapped to the nearest Swedish phones so far, in the order first met."""
     notation: str | None = None
     """``arpabet`` or ``xsampa`` when the file is read in that notation first."""
+    rules: object = None
     _cache: dict[str, tuple[tuple[str, ...], bool]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        self._tables = label_tables(self.rules)
         if self.phone_map is not None and not isinstance(self.phone_map, PhoneMap):
             self.phone_map = load_phone_map(self.phone_map)
         if isinstance(self.phone_map, PhoneMap) and self.phone_map.name in ("arpabet", "xsampa"):
@@ -337,7 +376,7 @@ class PhoneLabeler:
 
     def start_file(self, labels: list[str]) -> None:
         """Look at all labels of a file before resolving them (to tell ARPABET from SAMPA)."""
-        if self.notation is None and _is_arpabet_file(labels):
+        if self.notation is None and _is_arpabet_file(labels, self._tables):
             self.notation = "arpabet"
 
     def phones(self, label: str, where: str) -> tuple[str, ...]:
@@ -364,34 +403,33 @@ class PhoneLabeler:
         if isinstance(self.phone_map, PhoneMap) and label in self.phone_map.entries:
             return self.phone_map.entries[label], False
         if self.notation == "arpabet":
-            ipa = _arpabet_ipa(label)
+            ipa = _arpabet_ipa(label, self._tables)
             if ipa is not None:
                 return self._from_ipa(ipa)
         if self.notation == "xsampa":
-            ipa = _xsampa_ipa(label)
+            ipa = _xsampa_ipa(label, self._tables)
             if ipa is not None:
                 return self._from_ipa(ipa)
         exact = _exact(label)
         if exact is not None:
             return (exact,), False
         untoned = "".join(ch for ch in label if ch not in _TONE_LETTERS)
-        mfa = mfa_swedish_map().entries
+        mfa = self._tables.mfa_swedish.entries
         if untoned in mfa:
             return mfa[untoned], False
         if untoned and _exact(untoned) is not None:
             return (_exact(untoned),), False
         if label.isascii():
-            ipa = _xsampa_ipa(label)
+            ipa = _xsampa_ipa(label, self._tables)
             if ipa is not None:
                 return self._from_ipa(ipa)
         return self._from_ipa(label)
 
-    @staticmethod
-    def _from_ipa(ipa: str) -> tuple[tuple[str, ...], bool]:
+    def _from_ipa(self, ipa: str) -> tuple[tuple[str, ...], bool]:
         exact = _exact(ipa)
         if exact is not None:
             return (exact,), False
-        phones = nearest_phones(ipa)
+        phones = nearest_phones(ipa, self.rules)
         return (phones, True) if phones else ((), False)
 
     def warning(self) -> str | None:

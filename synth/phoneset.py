@@ -16,6 +16,19 @@ from synth.errors import IntraoralError
 LENGTH_MARK = "ː"
 PAUSE = "_"
 _COLUMNS = ("symbol", "phone_class", "place", "manner", "voicing", "rounding", "height", "backness", "length")
+HEIGHTS = ("close", "near-close", "close-mid", "mid", "open-mid", "near-open", "open")
+BACKNESSES = ("front", "central", "back")
+PLACES = ("bilabial", "labiodental", "dental", "alveolar", "postalveolar", "retroflex", "alveolopalatal",
+          "palatal", "velar", "uvular", "pharyngeal", "glottal", "labial-velar")
+MANNERS = ("stop", "fricative", "affricate", "nasal", "approximant", "lateral", "lateral-fricative", "trill", "tap")
+_VALUES = {
+    "phone_class": ("vowel", "consonant"), "voicing": ("voiced", "voiceless"), "length": ("short", "long"),
+    ("vowel", "place"): ("-",), ("vowel", "manner"): ("-",), ("vowel", "rounding"): ("rounded", "unrounded"),
+    ("vowel", "height"): HEIGHTS, ("vowel", "backness"): BACKNESSES,
+    ("consonant", "place"): PLACES, ("consonant", "manner"): MANNERS, ("consonant", "rounding"): ("-",),
+    ("consonant", "height"): ("-",), ("consonant", "backness"): ("-",),
+}
+"""The values a feature table's columns may hold (per phone class where they differ)."""
 
 
 @dataclass(frozen=True)
@@ -50,13 +63,17 @@ def phone_table() -> dict[str, PhoneFeatures]:
     return feature_table("phones.txt")
 
 
-@lru_cache(maxsize=4)
 def feature_table(name: str) -> dict[str, PhoneFeatures]:
-    """A feature table in the columns of ``rules/phones.txt`` (``phones.txt``, or ``ipa.txt`` for the
-    phones of other languages), keyed by symbol in file order."""
+    """The shipped feature table ``name`` (``phones.txt``) in the columns of ``rules/phones.txt``,
+    keyed by symbol in file order."""
+    return parse_feature_table(rule_file(name), read_rule_text(name))
+
+
+def parse_feature_table(path, text: str) -> dict[str, PhoneFeatures]:
+    """Parse a feature table in the columns of ``rules/phones.txt`` (``phones.txt``, or ``ipa.txt``
+    for the phones of other languages), keyed by symbol in file order; errors name file:line:column."""
     table: dict[str, PhoneFeatures] = {}
-    path = rule_file(name)
-    for number, raw in enumerate(read_rule_text(name).splitlines(), start=1):
+    for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.split("#", 1)[0].strip()
         if not line:
             continue
@@ -66,6 +83,14 @@ def feature_table(name: str) -> dict[str, PhoneFeatures]:
                                  f"({' '.join(_COLUMNS)}), found {len(fields)}")
         if fields[0] in table:
             raise IntraoralError(f"{path}:{number}:1: phone {fields[0]!r} is listed twice")
+        column = 0
+        for name, value in zip(_COLUMNS, fields):
+            column = raw.index(value, column)
+            allowed = _VALUES.get(name) or _VALUES.get((fields[1], name))
+            if name != "symbol" and value not in allowed:
+                raise IntraoralError(f"{path}:{number}:{column + 1}: {name} {value!r}: expected one of "
+                                     f"{', '.join(allowed)}")
+            column += len(value)
         table[fields[0]] = PhoneFeatures(*fields)
     return table
 

@@ -197,7 +197,7 @@ def timeline_from_input(text: str | None = None, *, timing: str | os.PathLike | 
             raise IntraoralError("--rate applies to TEXT; with --timing FILE the times are the file's own")
         from synth.formats import read_timeline
 
-        return read_timeline(timing, phone_map=phone_map, strict_phones=strict_phones)
+        return read_timeline(timing, phone_map=phone_map, strict_phones=strict_phones, rules=rules)
     if text is None:
         raise IntraoralError("no input: pass TEXT, --text-file FILE or --timing FILE")
     from rules.ruleset import resolve
@@ -306,9 +306,9 @@ def result_from_files(timing_path: str | os.PathLike, audio_path: str | os.PathL
         audio, sample_rate = read_audio(audio_path)
         # word timings (a recogniser's) end at the last word: their closing pause runs to the audio's end
         timeline = read_timeline(timing_path, phone_map=phone_map, strict_phones=strict_phones,
-                                 audio_s=len(audio) / float(sample_rate))
+                                 audio_s=len(audio) / float(sample_rate), rules=rules)
     else:
-        timeline = read_timeline(timing_path, phone_map=phone_map, strict_phones=strict_phones)
+        timeline = read_timeline(timing_path, phone_map=phone_map, strict_phones=strict_phones, rules=rules)
         sample_rate = DEFAULT_SAMPLE_RATE_HZ
         audio = _voice_audio(timeline, sample_rate, audio_in_file, DEFAULT_VOICE, rules)
     return result_from_timeline(timeline, audio, sample_rate, model=model, collisions=collisions, rules=rules)

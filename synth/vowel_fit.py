@@ -27,7 +27,8 @@ from synth import phoneset
 from synth.errors import IntraoralError
 from synth.types import PARAMETERS
 
-TABLE_FILE = Path(__file__).resolve().parents[1] / "rules" / "vowel_formants.tsv"
+TABLE_FILE = "vowel_formants.tsv"
+"""The rule file of the formant targets (a field of the RuleSet: ``rules.vowel_formants``)."""
 WEIGHTS = np.array([2.0, 1.0, 0.3])
 PULL = 0.01
 """Weight of the squared distance from the starting articulation in the error."""
@@ -50,13 +51,17 @@ class VowelTarget:
     source: str
 
 
-def read_vowel_table(path: str | os.PathLike = TABLE_FILE) -> dict[str, VowelTarget]:
-    """The vowel formant table ``{vowel: VowelTarget}``; errors name ``file:line:column``."""
+def read_vowel_table(rules=None) -> dict[str, VowelTarget]:
+    """The vowel formant table ``{vowel: VowelTarget}`` of ``rules`` (a RuleSet; ``None``: shipped)."""
+    from rules.ruleset import resolve
+
+    return dict(resolve(rules).vowel_formants)
+
+
+def parse_vowel_table(path: str | os.PathLike, text: str) -> dict[str, VowelTarget]:
+    """Parse a vowel formant table (``vowel F1 F2 F3 source`` per line, Hz); errors name
+    ``file:line:column``."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise IntraoralError(f"{path}: cannot read the vowel formant table: {exc.strerror}") from None
     table: dict[str, VowelTarget] = {}
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.split("#", 1)[0]
@@ -305,16 +310,16 @@ def _hz(values) -> str:
     return " ".join(f"{v:5.0f}" if np.isfinite(v) else "    -" for v in values)
 
 
-def run_fit_formants(args) -> int:
-    """The ``intraoral fit formants`` command."""
+def run_fit_formants(args, rule_set=None) -> int:
+    """The ``intraoral fit formants`` command (``rule_set``: the RuleSet whose formant table is fitted)."""
     from synth.pipeline import _load_model
 
     model = _load_model(getattr(args, "model", None))
-    table = read_vowel_table()
+    table = read_vowel_table(rule_set)
     vowels = [v.strip() for v in args.vowels.split(",")] if args.vowels else list(table)
     unknown = [v for v in vowels if v not in table]
     if unknown:
-        raise IntraoralError(f"--vowels: {', '.join(unknown)} not in {TABLE_FILE.name} "
+        raise IntraoralError(f"--vowels: {', '.join(unknown)} not in {TABLE_FILE} "
                              f"(expected some of {' '.join(table)})")
     fits = []
     bounds = vowel_bounds(model)

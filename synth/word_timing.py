@@ -65,10 +65,10 @@ def _check(words: list[WordTime], path) -> list[WordTime]:
     return timed
 
 
-def timeline_from_word_times(words: list[WordTime], path, *, end_s: float | None = None) -> Timeline:
+def timeline_from_word_times(words: list[WordTime], path, *, end_s: float | None = None, rules=None) -> Timeline:
     """The Timeline of word timings: each word's phones (front end) share its interval by the
     duration rules' proportions; gaps are pauses, and a pause runs on to ``end_s`` (the audio's end,
-    s) when that is later than the last word. IntraoralError (file:line) for bad times, or when a
+    s) when that is later than the last word (``rules``: a RuleSet, ``None`` for the shipped one). IntraoralError (file:line) for bad times, or when a
     word's text cannot be read."""
     from synth.frontend import analyse
     from synth.timing import explain_durations
@@ -81,14 +81,14 @@ def timeline_from_word_times(words: list[WordTime], path, *, end_s: float | None
         position += len(word.text) + 1
     text = " ".join(pieces)
     try:
-        utterance = analyse(text)
+        utterance = analyse(text, rules=rules)
     except IntraoralError as exc:
-        culprit = _unreadable_word(timed)
+        culprit = _unreadable_word(timed, rules)
         where = located(path, culprit.line) if culprit else str(path)
         shown = f" {culprit.text.strip()!r}" if culprit else ""
         raise IntraoralError(f"{where}: word{shown}: {exc}") from None
     owner = [bisect.bisect_right(starts, word.span[0]) - 1 if word.span else None for word in utterance.words]
-    durations = explain_durations(utterance)
+    durations = explain_durations(utterance, rules=rules)
 
     # phones of each timed word, with their rule durations (ms), utterance word and syllable
     per_word: dict[int, list] = {}
@@ -148,13 +148,13 @@ def _linked(phones: list[TimedPhone], utterance, syllable_word: list[int], sylla
     return Timeline(phones=phones, words=words, syllables=syllables)
 
 
-def _unreadable_word(timed: list[WordTime]) -> WordTime | None:
+def _unreadable_word(timed: list[WordTime], rules=None) -> WordTime | None:
     """The first word the front end cannot read on its own (only looked for after a failure)."""
     from synth.frontend import analyse
 
     for word in timed:
         try:
-            analyse(word.text)
+            analyse(word.text, rules=rules)
         except IntraoralError:
             return word
     return None

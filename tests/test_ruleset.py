@@ -123,16 +123,32 @@ def test_phone_set_cannot_be_replaced_by_a_rules_folder(tmp_path):
 
 def test_no_stage_writes_the_environment():
     """No stage is configured through the environment: nothing under synth/, rules/, lexicon/ or
-    render/ sets an INTRAORAL_* variable (the rules come in a RuleSet). The one write there is the
-    batch worker telling Mesa how many threads to draw with, in its own child process."""
+    render/ sets a variable (the rules come in a RuleSet; a batch worker's Mesa thread count is set
+    by the program's entry, cli.start_batch_worker)."""
     writes = []
     for folder in ("synth", "rules", "lexicon", "render"):
         for path in (REPO / folder).rglob("*.py"):
             for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
                 if re.search(r"os\.environ\[[^\]]+\]\s*=[^=]|os\.environ\.(pop|setdefault|update)|putenv", line):
                     writes.append(f"{path.relative_to(REPO)}: {line.strip()}")
-    assert [w for w in writes if "INTRAORAL" in w or "RULES" in w] == []
-    assert all("LP_NUM_THREADS" in w for w in writes), writes
+    assert writes == []
+
+
+def test_batch_workers_get_mesa_threads_from_the_program_entry(monkeypatch):
+    import os
+
+    import cli
+    from synth.batch import worker_environment
+
+    assert worker_environment(1, cpus=4) == {}
+    assert worker_environment(2, cpus=4) == {"LP_NUM_THREADS": "2"}
+    assert worker_environment(8, cpus=2) == {"LP_NUM_THREADS": "1"}
+    monkeypatch.delenv("LP_NUM_THREADS", raising=False)
+    cli.start_batch_worker(max(2, os.cpu_count() or 1))
+    assert os.environ["LP_NUM_THREADS"] == "1"
+    monkeypatch.setenv("LP_NUM_THREADS", "3")  # the user's own value wins
+    cli.start_batch_worker(2)
+    assert os.environ["LP_NUM_THREADS"] == "3"
 
 
 def test_python_api_takes_a_rule_set_for_every_stage(tmp_path):
@@ -148,3 +164,81 @@ def test_python_api_takes_a_rule_set_for_every_stage(tmp_path):
     result = synthesise("hej", rules=slow_edges)
     assert result.timeline.duration_s == pytest.approx(edited.duration_s)
     print(format_utterance(result.utterance))
+
+
+# Every rule file is in the RuleSet: a mistake in any of them is one file:line:column line from
+# `intraoral rules --rules DIR`, and a valid edit there changes what the command that reads it does.
+
+@pytest.mark.parametrize("name, edit, words", [
+    ("contacts.rules", lambda t: t.replace("class front-closure", "class front-closure\n  closure rows 1-9", 1),
+     "rows"),
+    ("vowel_formants.tsv", lambda t: t.replace("255   2190", "255   2l90", 1), "F2 '2l90'"),
+    ("ipa.txt", lambda t: t.replace("unrounded close      back", "unrounded closed     back", 1),
+     "height 'closed'"),
+    ("notation-arpabet.tsv", lambda t: t.replace("AA\tɑ", "AA\tɑ ɪ", 1), "expected 'label<TAB>IPA'"),
+    ("notation-xsampa.tsv", lambda t: t.replace("M\tɯ", "M\tɯ\nM\tu", 1), "'M' is listed twice"),
+    ("phonemap-mfa-swedish.tsv", lambda t: t.replace("d̪\td", "d̪\tð", 1), "'ð' is not a Swedish phone"),
+], ids=lambda v: v if isinstance(v, str) and "." in v else "")
+def test_a_mistake_in_any_rule_file_is_one_line_with_file_line_column(tmp_path, name, edit, words):
+    path = _copy(tmp_path, name, edit)
+    assert path.read_text(encoding="utf-8") != rule_file(name).read_text(encoding="utf-8")
+    done = run_cli("rules", "--rules", str(tmp_path))
+    assert done.returncode == 2 and done.stdout == ""
+    message = done.stderr.strip()
+    assert re.match(rf"intraoral: error: {re.escape(str(path))}:\d+:\d+: ", message), message
+    assert words in message and "\n" not in message
+
+
+def _converted_phones(tmp_path, pho: str, *options: str) -> list[str]:
+    import json
+
+    source, target = tmp_path / "in.pho", tmp_path / "out.json"
+    source.write_text(pho, encoding="utf-8")
+    done = run_cli("convert", str(source), "-o", str(target), *options)
+    assert done.returncode == 0, done.stderr
+    return [p["phone"] for p in json.loads(target.read_text(encoding="utf-8"))["phones"] if p["phone"] != "_"]
+
+
+@pytest.mark.parametrize("name, edit, pho, options, shipped, edited", [
+    ("notation-arpabet.tsv", lambda t: t.replace("AA\tɑ", "AA\ti", 1), "_ 100\nAA 200\n_ 100\n",
+     ("--phone-map", "arpabet"), ["ɑː"], ["iː"]),
+    ("notation-xsampa.tsv", lambda t: t.replace("M\tɯ", "M\ty", 1), "_ 100\nM 200\n_ 100\n",
+     ("--phone-map", "xsampa"), ["uː"], ["yː"]),
+    ("phonemap-mfa-swedish.tsv", lambda t: t.replace("d̪\td", "d̪\tt", 1), "_ 100\nd̪ 80\na 200\n_ 100\n", (),
+     ["d", "a"], ["t", "a"]),
+    ("ipa.txt", lambda t: t.replace("unrounded close      back", "unrounded close      front", 1),
+     "_ 100\nɯ 200\n_ 100\n", (), ["uː"], ["iː"]),
+], ids=["arpabet", "xsampa", "mfa-swedish", "ipa"])
+def test_edited_phone_label_tables_change_what_a_timing_file_reads_as(tmp_path, name, edit, pho, options,
+                                                                      shipped, edited):
+    assert _converted_phones(tmp_path, pho, *options) == shipped
+    folder = tmp_path / "rules"
+    _copy(folder, name, edit)
+    assert _converted_phones(tmp_path, pho, *options, "--rules", str(folder)) == edited
+
+
+def test_edited_contact_classes_change_the_contacts_check(tmp_path):
+    """/t/ holds its front closure in every context; ask for a closure at the back of the palate
+    instead and the same trajectories fail it."""
+    shipped = run_cli("contacts", "--phones", "t", "--rate", "1")
+    assert shipped.returncode == 0 and " 0 of " not in shipped.stdout, shipped.stdout
+    _copy(tmp_path, "contacts.rules", lambda t: t.replace("class front-closure\n  closure rows 1-2",
+                                                          "class front-closure\n  closure rows 7-8", 1))
+    edited = run_cli("contacts", "--phones", "t", "--rate", "1", "--rules", str(tmp_path))
+    assert edited.returncode == 1, edited.stdout
+    assert re.search(r"(?m)^0 of \d+ phone checks hold their class$", edited.stdout), edited.stdout
+    assert RuleSet.load(tmp_path).contacts.classes["front-closure"] is not default_rules().contacts.classes[
+        "front-closure"]
+
+
+def test_edited_vowel_formant_table_is_the_one_fit_formants_reads(tmp_path):
+    """A rules folder's vowel_formants.tsv is the table: without /iː/ there, fitting /iː/ is refused."""
+    from synth.vowel_fit import read_vowel_table
+
+    _copy(tmp_path, "vowel_formants.tsv", lambda t: re.sub(r"(?m)^iː .*\n", "", t).replace("345   2250",
+                                                                                           "350   2250"))
+    edited = RuleSet.load(tmp_path)
+    assert "iː" in read_vowel_table() and "iː" not in read_vowel_table(edited)
+    assert read_vowel_table(edited)["eː"].formants_hz[0] == 350.0 != read_vowel_table()["eː"].formants_hz[0]
+    done = run_cli("fit", "formants", "--vowels", "iː", "--quick", "--rules", str(tmp_path))
+    assert done.returncode == 2 and done.stderr.startswith("intraoral: error: --vowels: iː not in vowel_formants.tsv")
