@@ -171,7 +171,9 @@ def test_rules_check_reports_the_shipped_files():
     assert result.returncode == 0
     assert [ln.split(":")[0].rsplit("/", 1)[-1] for ln in result.stdout.splitlines()] == \
            ["phones.txt", "symbols.tsv", "onsets.txt", "repair.txt", "stress.txt", "accent.txt", "inflection.txt",
-            "abbreviations.txt", "articulators.txt", "durations.rules", "targets.rules", "lags.rules", "formants.rules"]
+            "abbreviations.txt", "articulators.txt", "durations.rules", "targets.rules", "lags.rules", "formants.rules",
+            "ipa.txt", "notation-arpabet.tsv", "notation-xsampa.tsv", "phonemap-mfa-swedish.tsv", "contacts.rules",
+            "vowel_formants.tsv"]
 
 
 def test_timeline_explain_lists_every_phone_with_its_rules():
