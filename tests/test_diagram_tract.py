@@ -205,3 +205,21 @@ def _pose_of(result, t, renderer):
     s = resample(result.shapes, result.epg, np.array([t]))
     outlines = outlines_at(renderer, result.shapes, s.times_s, s)[0]
     return s.vertices[0], s.jaw_rotation[0], s.jaw_translation[0], None, (), outlines
+
+
+def test_readme_shows_every_phone_still_the_tool_makes():
+    # tools/make_stills.py finds each phone in its carrier word, and the README shows every still
+    import importlib.util
+
+    from conftest import REPO
+
+    spec = importlib.util.spec_from_file_location("make_stills", REPO / "tools" / "make_stills.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    runs = tool.commands(REPO / "docs")
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    assert len(runs) == len(tool.VIEW_STILLS) + len(tool.PHONES) >= 15
+    for run in runs:
+        name = "docs/" + run[run.index("-o") + 1].rsplit("/", 1)[-1]
+        assert f"]({name})" in readme, name
+        assert (REPO / name).is_file(), name
