@@ -64,7 +64,7 @@ LARYNX_TOP_Z_MM = -60.0
 REGION_COEFFICIENTS = {
     # region: (alpha cm^(2-beta), beta)
     "larynx": (1.4, 1.5),
-    "pharynx": (1.5, 2.0),
+    "pharynx": (2.6, 2.0),
     "velar": (2.2, 1.5),
     "palatal": (2.4, 1.5),
     "alveolar": (2.0, 1.5),
@@ -356,18 +356,19 @@ def _lower_teeth_crest(model, shapes: Shapes, xs: np.ndarray) -> np.ndarray:
 
 def _interp_rows(x, xp, fp, *, hold: bool = False, outside: float = 0.0):
     """Row-wise :func:`numpy.interp`: ``x`` [shape=(n, k)], ``xp`` (ascending)/``fp`` [shape=(n, m)];
-    outside ``xp`` the value ``outside``, or with ``hold`` the end values."""
-    idx = np.clip(np.sum(xp[:, None, :] <= x[:, :, None], axis=2) - 1, 0, xp.shape[1] - 2)
-    x0 = np.take_along_axis(xp, idx, 1)
-    x1 = np.take_along_axis(xp, idx + 1, 1)
-    f0 = np.take_along_axis(fp, idx, 1)
-    f1 = np.take_along_axis(fp, idx + 1, 1)
-    u = np.clip((x - x0) / np.where(x1 > x0, x1 - x0, 1.0), 0.0, 1.0)
-    value = f0 + u * (f1 - f0)
+    outside ``xp`` the value ``outside``, or with ``hold`` the end values. One ``np.interp`` call for
+    all rows: each row is shifted along x past the previous one (clipped into its own span first)."""
+    x = np.asarray(x, float)
+    xp = np.asarray(xp, float)
+    lo, hi = xp[:, :1], xp[:, -1:]
+    clipped = np.clip(x, lo, hi)
+    span = float(np.max(hi - lo)) if xp.size else 0.0
+    shift = (np.arange(xp.shape[0], dtype=float) * (span + 1.0) - lo[:, 0])[:, None]
+    value = np.interp((clipped + shift).ravel(), (xp + shift).ravel(),
+                      np.broadcast_to(fp, xp.shape).ravel()).reshape(x.shape)
     if hold:
         return value
-    inside = (x >= xp[:, :1]) & (x <= xp[:, -1:])
-    return np.where(inside, value, outside)
+    return np.where((x >= lo) & (x <= hi), value, outside)
 
 
 def lip_openings_cm2(model, tract) -> np.ndarray:

@@ -36,12 +36,16 @@ def _computed_f1_f2(timeline, vowel):
 
 
 KNOWN_MISSES = {
-    # the vowel fit keeps every vowel where the consonants' knots stay in range; with the consonant
-    # targets of the EPG context tuning (TB <= 0.748, TD <= 0.68, TT <= 0.008 for vowels) the close
-    # front and back rounded vowels cannot reach the table
+    # measured after `intraoral fit formants --write` with the area function of the anatomy's
+    # geometry (lateral channels under the palate, lip surfaces): the front vowels' F2 stays 13-14 %
+    # low and the close vowels' F1 about 11 % high (computed; the audio's LPC is within 10 % for iː
+    # and uː F1) -- the search keeps every vowel inside the consonants' knot ranges (TB <= 0.75) and
+    # its EPG class with a dorsum margin, and no articulation inside them reaches the table
     "iː": {"F1"},
-    "oː": {"F1", "F2"},
-    "uː": {"F2"},
+    "eː": {"F2"},
+    "ɛː": {"F2"},
+    "æː": {"F1", "F2"},
+    "uː": {"F1"},
 }
 
 
