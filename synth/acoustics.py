@@ -63,7 +63,7 @@ FORMANT_CEILING_HZ = 5000.0
 N_FORMANTS = 5
 
 
-NASAL_PERIMETER_FACTOR = 1.0
+NASAL_PERIMETER_FACTOR = 3.0
 """The nasal passages are narrow and convoluted (septum, turbinates, meatuses): their wetted perimeter
 is several times that of a circle of the same area, so their viscous, thermal and wall losses are
 larger, which widens the nasal murmur's formants."""

@@ -278,6 +278,18 @@ def _palate_height(model, x, y):
     return np.where(inside, z, np.nan)
 
 
+def _palate_rows(model, xs: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """The palate grid's heights (mm) [shape=(n, L, C)] in its ``columns`` (a mask of its lateral
+    points) at ``xs`` [shape=(n, L)] (linear between its rows; NaN outside them)."""
+    gx = np.asarray(model.palate_grid_x, float)
+    rows = np.asarray(model.palate_grid_z, float)[:, columns]
+    f = (xs - gx[0]) / (gx[1] - gx[0])
+    i = np.clip(np.floor(f).astype(int), 0, gx.size - 2)
+    u = np.clip(f - i, 0.0, 1.0)[..., None]
+    z = rows[i] * (1.0 - u) + rows[i + 1] * u
+    return np.where(((f >= 0) & (f <= gx.size - 1))[..., None], z, np.nan)
+
+
 def lateral_areas(model, shapes: Shapes, xs: np.ndarray, *, teeth: np.ndarray | None = None) -> np.ndarray:
     """Lateral airway cm² [shape=(n, L)] under the palate at ``xs`` [shape=(n, L)] mm per frame, the
     ``L`` points ordered from back to front.
@@ -305,22 +317,25 @@ def lateral_areas(model, shapes: Shapes, xs: np.ndarray, *, teeth: np.ndarray | 
     n, n_planes = points.shape[:2]
     mid = N_UPPER // 2
     plane_x = 0.5 * (points[:, :, mid - 1, 0] + points[:, :, mid, 0])        # (n, P)
-    by_x = np.argsort(plane_x, axis=1)
-    plane_x = np.take_along_axis(plane_x, by_x, 1)
-    points = np.take_along_axis(points, by_x[:, :, None, None], 1)
     y_contour = points[..., 1].reshape(n * n_planes, -1)
-    z_contour = points[..., 2].reshape(n * n_planes, -1)
-    x_contour = points[..., 0].reshape(n * n_planes, -1)
     order = np.argsort(y_contour, axis=1)
-    y_contour, z_contour, x_contour = (np.take_along_axis(a, order, 1) for a in (y_contour, z_contour, x_contour))
+    y_contour = np.take_along_axis(y_contour, order, 1)
+    z_contour = np.take_along_axis(points[..., 2].reshape(n * n_planes, -1), order, 1)
+    ends = order[:, [0, -1]]
+    x_edge = np.take_along_axis(points[..., 0].reshape(n * n_planes, -1), ends, 1)
     # does each plane's edge (its outermost contour point, per side) touch the palate?
-    edge_gap = _palate_height(model, x_contour[:, [0, -1]], y_contour[:, [0, -1]]) - z_contour[:, [0, -1]]
+    edge_gap = _palate_height(model, x_edge, y_contour[:, [0, -1]]) - z_contour[:, [0, -1]]
     edge_free = (~(edge_gap <= CONTACT_TOLERANCE_MM)).reshape(n, n_planes, 2)   # outside the palate: free
     gy = np.asarray(model.palate_grid_y, float)
-    ys = gy[np.abs(gy) > LATERAL_CENTRE_HALF_WIDTH_MM]
+    outer = np.abs(gy) > LATERAL_CENTRE_HALF_WIDTH_MM
+    ys = gy[outer]
     # tongue height per plane at the grid's lateral positions (far below where the plane does not reach)
     z_at_y = _interp_rows(np.broadcast_to(ys, (n * n_planes, ys.size)), y_contour, z_contour, outside=-100.0)
     z_at_y = z_at_y.reshape(n, n_planes, ys.size)
+    by_x = np.argsort(plane_x, axis=1)
+    plane_x = np.take_along_axis(plane_x, by_x, 1)
+    z_at_y = np.take_along_axis(z_at_y, by_x[..., None], 1)
+    edge_free = np.take_along_axis(edge_free, by_x[..., None], 1)
     # between the two planes that bracket each x
     k = np.clip((plane_x[:, None, :] <= xs[:, :, None]).sum(axis=2) - 1, 0, n_planes - 2)   # (n, L)
     x0 = np.take_along_axis(plane_x, k, 1)
@@ -336,7 +351,7 @@ def lateral_areas(model, shapes: Shapes, xs: np.ndarray, *, teeth: np.ndarray | 
     side_free = side_free | at_teeth[None, :, None]
     teeth = _lower_teeth_crest(model, shapes, xs)[..., None]
     floor = np.where(under, tongue, np.where(side_free, teeth, np.inf))
-    palate = _palate_height(model, np.broadcast_to(xs[..., None], floor.shape), np.broadcast_to(ys, floor.shape))
+    palate = _palate_rows(model, xs, outer)
     gap = np.where(np.isfinite(palate) & np.isfinite(floor), np.maximum(palate - floor - CONTACT_TOLERANCE_MM, 0.0), 0.0)
     area = gap.sum(axis=2) * float(gy[1] - gy[0]) / 100.0
     inner = ~at_teeth

@@ -25,10 +25,14 @@ import numpy as np
 from synth import phoneset
 from synth.types import Timeline, Trajectories
 
-ACOUSTIC_FRAME_STEP = 2
-"""The acoustics run on every 2nd trajectory frame (50 Hz); formant tracks are interpolated between."""
+ACOUSTIC_FRAME_STEP = 3
+"""The tract (lips, velum, area function, acoustics) is analysed on every 3rd trajectory frame
+(33 Hz, 30 ms apart); the formant tracks are interpolated between. The trajectories are smooth
+half-cosine pieces, so 30 ms steps follow them; the geometry is most of the voice's time."""
 NASAL_PORT_CM2 = 0.05
 """Port area above which the nasal pole-zero pair is taken from the computed transfer function."""
+NASAL_FILL_BANDWIDTH_HZ = 300.0
+"""Bandwidth of an upper formant a nasal frame lacks (see :func:`synthesis_formants`)."""
 CLOSED_CM2 = 0.02
 """A constriction narrower than this (and no open port) is a closure: no formants to hear."""
 FRICATION_FULL_CM2 = 0.5
@@ -152,6 +156,12 @@ def synthesis_formants(formants, port_area_cm2: np.ndarray, fixed_pole_hz: float
         b[r, :] = np.nan
         f[r, :len(rest)] = peaks[r, rest]
         b[r, :len(rest)] = bws[r, rest]
+        # the nasal pair took one of the peaks: a missing upper formant is placed above the others
+        # (with a wide bandwidth), so the frame keeps its own murmur instead of being bridged over
+        # from the vowels around it
+        for k in range(len(rest), 4):
+            f[r, k] = max(defaults_hz[k], (f[r, k - 1] if k else 0.0) + 500.0)
+            b[r, k] = NASAL_FILL_BANDWIDTH_HZ
     closed = (formants.constriction_cm2 < CLOSED_CM2) & ~nasal
     valid = ~closed & np.isfinite(f).all(axis=1)
     times = formants.times_s

@@ -161,8 +161,15 @@ class VowelFit:
     before_hz: np.ndarray
     after_hz: np.ndarray
     notes: list = field(default_factory=list)
+    alternatives: np.ndarray | None = None
+    """[shape=(k, 6)] the next best articulations of the search, best first (for the write step)."""
 
 
+ALTERNATIVES = 40
+"""How many of the search's next best articulations the write step may try for a vowel."""
+PULL_BACK_STEPS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.25, 0.0)
+"""Shares of its fit a vowel is tried at (the rest its old targets) until the consonants keep their
+contact classes in its context and its own tract stays open."""
 CONTEXT_MARGIN = 0.05
 """A vowel's contact class must also hold with TB and TD this much higher: in context the dorsum
 overshoots the /hVd/ midpoint a little (towards a velar or palatal consonant), and a vowel that only
@@ -227,12 +234,16 @@ def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quic
     rng = np.random.default_rng(SEED + sum(map(ord, vowel)))
     target_hz = np.asarray(target.formants_hz, float)
 
+    seen_candidates, seen_errors = [], []
+
     def score(candidates):
         candidates = np.clip(candidates, low, high)
         err = formant_error(static_formants(model, candidates, vowel), target_hz)
         err = err + PULL * ((candidates - start[None, :]) ** 2).sum(axis=1)
         if candidate_filter is not None:
             err = np.where(candidate_filter(candidates), err, np.inf)
+        seen_candidates.append(candidates)
+        seen_errors.append(err)
         return candidates, err
 
     draws = RANDOM_DRAWS // (3 if quick else 1)
@@ -246,7 +257,11 @@ def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quic
         best = candidates[int(np.argmin(err))]
     before = static_formants(model, start[None, :], vowel)[0]
     after = static_formants(model, best[None, :], vowel)[0]
-    return VowelFit(vowel, target.formants_hz, target.source, start, best, before, after)
+    every, errors = np.vstack(seen_candidates), np.concatenate(seen_errors)
+    order = [i for i in np.argsort(errors, kind="stable") if np.isfinite(errors[i])]
+    _, first = np.unique(np.round(every[order], 3), axis=0, return_index=True)
+    ranked = every[np.asarray(order)[np.sort(first)]] if order else np.zeros((0, len(start)))
+    return VowelFit(vowel, target.formants_hz, target.source, start, best, before, after, alternatives=ranked)
 
 
 def _relative_error(computed, target) -> float:
@@ -254,14 +269,43 @@ def _relative_error(computed, target) -> float:
     return float(np.mean(np.abs(computed[:2] / target[:2] - 1.0)))
 
 
-def context_classes_ok(model, consonants=CONTEXT_CONSONANTS) -> dict[str, bool]:
-    """Whether each EPG-tuned consonant keeps its contact class in /aCa/ with the active rules."""
+def context_classes_ok(model, consonants=CONTEXT_CONSONANTS, vowel: str = "a") -> dict[str, bool]:
+    """Whether each EPG-tuned consonant keeps its contact class in /VCV/ (``vowel``) with the active rules."""
     from synth.tuning import ElectrodeLayout, contact_class_ok, model_evaluator, vcv_midpoints
 
     evaluate = model_evaluator(model)
     layout = ElectrodeLayout.of_model(model)
-    contacts = evaluate(vcv_midpoints(list(consonants), "a"))
+    contacts = evaluate(vcv_midpoints(list(consonants), vowel))
     return {c: bool(contact_class_ok(c, contacts[i:i + 1], layout)[0]) for i, c in enumerate(consonants)}
+
+
+def knots_keep_classes(model, vowels: np.ndarray, held: dict[str, bool]) -> np.ndarray:
+    """[shape=(n,)] bool: for vowel articulations ``vowels`` [shape=(n, 6)], whether every consonant
+    of ``held`` that holds (``{consonant: True}``) keeps its contact class at its knot
+    ``r * own + (1 - r) * vowel`` (its onset targets and resistances in the target rules; a parameter
+    it leaves out follows the vowel) -- the consonant's midpoint in /VCV/, to first order."""
+    from rules.loader import load_target_rules
+    from synth.tuning import ElectrodeLayout, contact_class_ok, model_evaluator
+
+    evaluate = model_evaluator(model)
+    layout = ElectrodeLayout.of_model(model)
+    ok = np.ones(len(vowels), bool)
+    blocks = load_target_rules().blocks
+    for consonant, holds in held.items():
+        if not holds:
+            continue
+        knots = np.array(vowels, float)
+        for block in blocks:
+            selector = block.header.selector
+            if selector.kind != "phones" or consonant not in selector.phones or block.header.left or block.header.right:
+                continue
+            for g, name in enumerate(TONGUE_PARAMETERS):
+                target = block.targets.get(name)
+                if target is None or target.onset is None:
+                    continue
+                knots[:, g] = target.resistance * target.onset + (1.0 - target.resistance) * vowels[:, g]
+        ok &= contact_class_ok(consonant, evaluate(knots), layout)
+    return ok
 
 
 def _clip_to_ranges(model, values: np.ndarray) -> np.ndarray:
@@ -273,15 +317,17 @@ def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: i
     """Write the fitted articulations as the vowels' targets (``rules/targets.rules`` or ``path``).
 
     A short vowel's midpoint falls short of its target (the half-cosine pieces), so the targets are
-    corrected ``iterations`` times by what the /hVd/ midpoint still misses. Then /a/ is pulled back
-    towards its old targets while a consonant's contact class in /aCa/ is broken. Returns notes on
-    what was held back."""
+    corrected ``iterations`` times by what the /hVd/ midpoint still misses. Where a consonant tuned
+    by ``fit epg`` (t d n s l k) then loses, in /VCV/ with that vowel, the contact class it had there
+    before, or the vowel's tract closes, the search's next best articulations are tried in order,
+    then mixtures with the vowel's old targets (:data:`PULL_BACK_STEPS`). Returns notes on what was
+    held back."""
     from rules.loader import rewrite_targets, target_table
 
     notes = []
     old = target_table(path)
-    before_classes = context_classes_ok(model)
     targets = {f.vowel: f.best.copy() for f in fits}
+    before_classes = {v: context_classes_ok(model, vowel=v) for v in targets}
 
     def write(values: dict[str, np.ndarray]) -> None:
         from rules.ruleset import forget_default_rules
@@ -296,20 +342,50 @@ def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: i
             achieved, _ = hvd_midpoint(f.vowel)
             targets[f.vowel] = _clip_to_ranges(model, targets[f.vowel] + (f.best - achieved[:len(TONGUE_PARAMETERS)]))
         write(targets)
-    if "a" in targets:
-        fitted = targets["a"]
-        previous = np.array([old.get("a", {}).get(p, (v, None))[0] for p, v in zip(TONGUE_PARAMETERS, fitted)])
-        for keep in (1.0, 0.75, 0.5, 0.25, 0.0):
-            if keep < 1.0:
-                write({"a": keep * fitted + (1.0 - keep) * previous})
-            now = context_classes_ok(model)
-            broken = [c for c, ok in now.items() if before_classes.get(c) and not ok]
-            if not broken:
-                if keep < 1.0:
-                    notes.append(f"a: kept at {keep:.0%} of its fit (the rest its old targets) so that the "
-                                 "consonants tuned in /aCa/ keep their contact classes")
+    def classes_hold(vowel):
+        now = context_classes_ok(model, vowel=vowel)
+        broken = [c for c, ok in now.items() if before_classes[vowel].get(c) and not ok]
+        open_tract = bool(np.all(np.isfinite(static_formants(model, hvd_midpoint(vowel)[0][None, :], vowel))))
+        return broken, open_tract
+
+    by_vowel = {f.vowel: f for f in fits}
+    for vowel, fitted in targets.items():
+        broken, open_tract = classes_hold(vowel)
+        if not broken and open_tract:
+            continue
+        # the next best articulations of the search, with the same /hVd/ correction, best first
+        fit = by_vowel[vowel]
+        chosen = None
+        alternatives = fit.alternatives if fit.alternatives is not None else np.zeros((0, len(TONGUE_PARAMETERS)))
+        if len(alternatives):  # first those whose consonant knots keep their classes (cheap, batched)
+            alternatives = alternatives[knots_keep_classes(model, alternatives, before_classes[vowel])][:ALTERNATIVES]
+        for rank, alternative in enumerate(alternatives):
+            candidate = _clip_to_ranges(model, alternative + (fitted - fit.best))
+            write({vowel: candidate})
+            if classes_hold(vowel) == ([], True):
+                chosen = rank
                 break
-            notes.append(f"a at {keep:.0%} of its fit: {', '.join(broken)} lose their contact class in /aCa/")
+        if chosen is not None:
+            targets[vowel] = candidate
+            notes.append(f"{vowel}: the search's {chosen + 2}. best articulation is written: with the best, "
+                         f"{', '.join(broken) if broken else 'nothing'} lose their contact class in /{vowel}C{vowel}/")
+            continue
+        write({vowel: fitted})
+        previous = np.array([old.get(vowel, {}).get(p, (v, None))[0] for p, v in zip(TONGUE_PARAMETERS, fitted)])
+        for keep in PULL_BACK_STEPS:
+            if keep < 1.0:
+                write({vowel: keep * fitted + (1.0 - keep) * previous})
+            broken, open_tract = classes_hold(vowel)
+            if not broken and open_tract:
+                if keep < 1.0:
+                    notes.append(f"{vowel}: kept at {keep:.0%} of its fit (the rest its old targets) so that the "
+                                 f"consonants tuned by fit epg keep their contact classes in /{vowel}C{vowel}/")
+                break
+            why = f"{', '.join(broken)} lose their contact class in /{vowel}C{vowel}/" if broken else "its tract closes"
+            notes.append(f"{vowel} at {keep:.0%} of its fit: {why}")
+        else:
+            write({vowel: fitted})
+            notes.append(f"{vowel}: no mixture with its old targets keeps both; the fit is kept")
     return notes
 
 

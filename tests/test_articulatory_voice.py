@@ -37,14 +37,13 @@ def _computed_f1_f2(timeline, vowel):
 
 KNOWN_MISSES = {
     # measured after `intraoral fit formants --write` with the area function of the anatomy's
-    # geometry (lateral channels under the palate, lip surfaces): the front vowels' F2 stays 13-14 %
-    # low and the close vowels' F1 about 11 % high (computed; the audio's LPC is within 10 % for iː
-    # and uː F1) -- the search keeps every vowel inside the consonants' knot ranges (TB <= 0.75) and
-    # its EPG class with a dorsum margin, and no articulation inside them reaches the table
-    "iː": {"F1"},
+    # geometry (lateral channels under the palate, lip surfaces): the front vowels' F2 stays 12-15 %
+    # low and /uː/'s F1 11 % high (computed; its audio LPC is within 10 %) -- the search keeps every
+    # vowel inside the consonants' knot ranges (TB <= 0.75), its EPG class with a dorsum margin and
+    # the EPG-tuned consonants' classes in its /VCV/, and no articulation inside them reaches the table
     "eː": {"F2"},
     "ɛː": {"F2"},
-    "æː": {"F1", "F2"},
+    "æː": {"F2"},
     "uː": {"F1"},
 }
 

@@ -129,12 +129,7 @@ def _peak_rss_mb(tmp_path: Path, text: str, name: str, voice: str) -> int:
     return int(done.stdout.split()[-1])
 
 
-@pytest.mark.parametrize("voice", [
-    "formant",
-    pytest.param("articulatory", marks=pytest.mark.xfail(
-        reason="the articulatory voice makes its area functions and acoustics for the whole utterance at once "
-               "(measured 385 MB for 60 s against 275 MB for 10 s); it must stream like the video", strict=False)),
-])
+@pytest.mark.parametrize("voice", ["formant", "articulatory"])
 def test_peak_memory_of_synth_does_not_grow_with_the_text(tmp_path, voice):
     """About 10 s and 60 s of speech (main before streaming: +75 MB for the longer one)."""
     short = _peak_rss_mb(tmp_path, SENTENCE, "short", voice)
