@@ -25,12 +25,16 @@ import numpy as np
 from synth import phoneset
 from synth.types import Timeline, Trajectories
 
-ACOUSTIC_FRAME_STEP = 3
-"""The tract (lips, velum, area function, acoustics) is analysed on every 3rd trajectory frame
-(33 Hz, 30 ms apart); the formant tracks are interpolated between. The trajectories are smooth
-half-cosine pieces, so 30 ms steps follow them; the geometry is most of the voice's time."""
+ACOUSTIC_FRAME_STEP = 2
+"""The tract (lips, velum, area function, acoustics) is analysed on every 2nd trajectory frame
+(50 Hz, 20 ms apart); the formant tracks are interpolated between. Every 3rd frame (33 Hz) was
+measured less intelligible (Whisper, 10 sentences: 84 % against 80 % WER), though 20 % faster."""
 NASAL_PORT_CM2 = 0.05
 """Port area above which the nasal pole-zero pair is taken from the computed transfer function."""
+NASAL_MIN_BANDWIDTH_HZ = 150.0
+"""Narrowest formant bandwidth while the port is open: the nasal cavities' large, soft, convoluted
+surfaces damp every resonance of the coupled tract (nasal murmur formants are 100-300 Hz wide,
+Fujimura 1962), more than the tube model's losses give; narrower, the murmur rings loudly."""
 NASAL_FILL_BANDWIDTH_HZ = 300.0
 """Bandwidth of an upper formant a nasal frame lacks (see :func:`synthesis_formants`)."""
 CLOSED_CM2 = 0.02
@@ -173,6 +177,7 @@ def synthesis_formants(formants, port_area_cm2: np.ndarray, fixed_pole_hz: float
     for k in range(1, 4):
         f[:, k] = np.maximum(f[:, k], f[:, k - 1] + 150.0)
     b = np.clip(np.where(np.isfinite(b), b, 100.0), 40.0, 600.0)
+    b[nasal] = np.maximum(b[nasal], NASAL_MIN_BANDWIDTH_HZ)
     front = formants.front_hz[:, :3]
     parallel = np.where(np.isfinite(front), front, f[:, 1:4])
     return {"F": f, "B": b, "nasal_zero": zero, "nasal_pole": pole, "parallel": parallel}

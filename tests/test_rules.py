@@ -118,7 +118,8 @@ def test_long_consonant_matches_its_base_symbol_but_not_the_reverse(tmp_path):
 def test_target_table_reports_onset_and_offset_values():
     table = target_table()
     assert table["s"]["TT"][0] > table["s"]["TT"][1]
-    assert table["a"]["JH"] == (0.80, None)
+    jaw, offset = table["a"]["JH"]  # a vowel: one target, no offset (its value is the vowel fit's)
+    assert offset is None and 0.0 <= jaw <= 1.0
     assert "TB" not in table["p"]
 
 
@@ -167,9 +168,10 @@ def test_rewrite_targets_rejects_bad_values_and_leaves_the_file_untouched(tmp_pa
 def test_edited_rule_file_is_reloaded(tmp_path):
     path = tmp_path / "targets.rules"
     path.write_text(rule_file("targets.rules").read_text(encoding="utf-8"), encoding="utf-8")
-    assert target_table(path)["a"]["JH"] == (0.8, None)
-    rewrite_targets(path, {"a": {"JH": (0.75, None)}})
-    assert target_table(path)["a"]["JH"] == (0.75, None)
+    jaw = target_table(path)["a"]["JH"][0]
+    changed = round(jaw - 0.05 if jaw >= 0.05 else jaw + 0.05, 3)
+    rewrite_targets(path, {"a": {"JH": (changed, None)}})
+    assert target_table(path)["a"]["JH"] == (changed, None)
 
 
 def test_every_parameter_name_is_known_to_the_parser(tmp_path):
