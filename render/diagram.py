@@ -562,6 +562,11 @@ def static_parts(model) -> list[Part]:
 # Drawing
 
 
+COVERAGE_FRINGE_PX = 1.0
+"""Width (pixels) of the antialiasing ramp outside an outline's band or a fill's uncovered border
+when the diagram antialiases by coverage (see :meth:`SagittalDiagram.draw_parts`)."""
+
+
 def jaw_matrix_2d(jaw_R: np.ndarray, jaw_t: np.ndarray) -> np.ndarray:
     """The jaw's rigid transform restricted to the midsagittal plane [shape=(3, 3)] (x, z, 1)."""
     R = np.asarray(jaw_R, dtype=np.float64).reshape(3, 3)
@@ -599,9 +604,36 @@ def _adjacency(indices: np.ndarray, closed: bool) -> np.ndarray:
     return np.stack([idx[np.maximum(k - 1, 0)], idx[k], idx[k + 1], idx[np.minimum(k + 2, n - 1)]], axis=1)
 
 
+def unoutlined_edges(triangles: np.ndarray, outline: np.ndarray, closed: bool) -> np.ndarray:
+    """The edges of a fill's border that its outline does not cover, each as (opposite corner,
+    start, end, opposite corner) [shape=(k, 4)] indices (the layout of :file:`fringe.geom`): an edge
+    of exactly one triangle, whose third corner tells the inside from the outside."""
+    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    if len(t) == 0:
+        return np.zeros((0, 4), np.int32)
+    edges = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    corners = np.concatenate([t[:, 2], t[:, 0], t[:, 1]])
+    keys = np.sort(edges, axis=1)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    border = counts[inverse.reshape(-1)] == 1
+    idx = np.asarray(outline, dtype=np.int64)
+    outlined = set()
+    if len(idx) >= 2:
+        pairs = np.stack([idx[:-1], idx[1:]], axis=1)
+        if closed:
+            pairs = np.vstack([pairs, [[idx[-1], idx[0]]]])
+        outlined = {(int(min(a, b)), int(max(a, b))) for a, b in pairs}
+    keep = [k for k in np.nonzero(border)[0] if (int(keys[k, 0]), int(keys[k, 1])) not in outlined]
+    if not keep:
+        return np.zeros((0, 4), np.int32)
+    keep = np.asarray(keep)
+    c, e = corners[keep], edges[keep]
+    return np.stack([c, e[:, 0], e[:, 1], c], axis=1).astype(np.int32)
+
+
 class _PartBuffers:
     def __init__(self, ctx, programs, part: Part):
-        fill_program, outline_program = programs
+        fill_program, outline_program, fringe_program = programs
         self.part = part
         self.vbo = ctx.buffer(np.ascontiguousarray(part.points, dtype=np.float32).tobytes(),
                               dynamic=part.follows == "moving")
@@ -612,6 +644,13 @@ class _PartBuffers:
             self.fill = ctx.vertex_array(fill_program, [(self.vbo, "2f", "in_position")],
                                          index_buffer=self.fill_ibo, index_element_size=4)
         outline = part.outline if part.outline is not None else np.arange(len(part.points))
+        self.fringe = None
+        if part.fill is not None:
+            rims = unoutlined_edges(triangles, outline, part.closed)
+            if len(rims):
+                self.fringe_ibo = ctx.buffer(np.ascontiguousarray(rims).tobytes())
+                self.fringe = ctx.vertex_array(fringe_program, [(self.vbo, "2f", "in_position")],
+                                               index_buffer=self.fringe_ibo, index_element_size=4)
         quads = _adjacency(outline, part.closed)
         self.outline = None
         if len(quads):
@@ -649,6 +688,9 @@ class SagittalDiagram:
         self.outline_program = ctx.program(vertex_shader=load_shader("outline.vert"),
                                            geometry_shader=load_shader("outline.geom"),
                                            fragment_shader=load_shader("outline.frag"))
+        self.fringe_program = ctx.program(vertex_shader=load_shader("outline.vert"),
+                                          geometry_shader=load_shader("fringe.geom"),
+                                          fragment_shader=load_shader("fringe.frag"))
         self.model = model
         rest = self._rest = self._rest_outlines(model)
         palate = midline_profile(model, "palate")
@@ -662,15 +704,18 @@ class SagittalDiagram:
             parts += [section] + ([base] if base is not None else [])
         self.parts = self._in_drawing_order(parts)
         self.needs_outlines = rest is not None
-        programs = (self.fill_program, self.outline_program)
+        programs = (self.fill_program, self.outline_program, self.fringe_program)
         self._buffers = [_PartBuffers(ctx, programs, p) for p in self.parts]
         self.projection = self._fit(model)
         self.outline_px = max(MIN_OUTLINE_PX, self.height * OUTLINE_WIDTH_FRACTION)
         for prog in programs:
             prog["u_projection"].write(_mat3_bytes(self.projection))
-        self.outline_program["u_viewport"].value = (float(self.width), float(self.height))
+        for prog in (self.outline_program, self.fringe_program):
+            prog["u_viewport"].value = (float(self.width), float(self.height))
         self.outline_program["u_width"].value = float(self.outline_px)
         self.outline_program["u_colour"].value = OUTLINE
+        self.outline_program["u_fringe"].value = 0.0
+        self.fringe_program["u_fringe"].value = COVERAGE_FRINGE_PX
 
     @staticmethod
     def _rest_outlines(model) -> dict[str, np.ndarray] | None:
@@ -832,25 +877,40 @@ class SagittalDiagram:
         c1, r1 = min(c1, self.width), min(r1, self.height)
         return (int(c0), int(r0), int(max(c1 - c0, 0)), int(max(r1 - r0, 0)))
 
-    def draw_parts(self, parts: slice) -> None:
+    def draw_parts(self, parts: slice, *, coverage: bool = False) -> None:
         """Draw the parts ``parts`` (a slice of :attr:`parts`), back to front, into the bound
-        framebuffer (depth test off), the moving ones as :meth:`pose` left them."""
-        mgl = self._moderngl
-        self.ctx.disable(mgl.DEPTH_TEST | mgl.CULL_FACE | mgl.BLEND)
+        framebuffer (depth test off), the moving ones as :meth:`pose` left them.
+
+        ``coverage`` antialiases in a single-sampled framebuffer: each outline is blended with its
+        coverage of every pixel (a one-pixel ramp at both sides of the band), and each fill's
+        border that no outline covers gets a rim of its colour just outside, blended with the
+        fill's coverage of those pixels. Off, the edges are the framebuffer's own (multisampled,
+        or aliased)."""
+        mgl, ctx = self._moderngl, self.ctx
+        ctx.disable(mgl.DEPTH_TEST | mgl.CULL_FACE | mgl.BLEND)
+        ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
+        self.outline_program["u_fringe"].value = COVERAGE_FRINGE_PX if coverage else 0.0
         placements = {"static": np.eye(3), "moving": np.eye(3), "jaw": self._jaw_placement}
         current = None
         for b in self._buffers[parts]:
             part = b.part
             if part.follows != current:
                 model_bytes = _mat3_bytes(placements[part.follows])
-                self.fill_program["u_model"].write(model_bytes)
-                self.outline_program["u_model"].write(model_bytes)
+                for prog in (self.fill_program, self.outline_program, self.fringe_program):
+                    prog["u_model"].write(model_bytes)
                 current = part.follows
             if b.fill is not None:
                 self.fill_program["u_colour"].value = part.fill
                 b.fill.render(mgl.TRIANGLES)
+            if coverage:
+                ctx.enable(mgl.BLEND)
+                if b.fringe is not None:
+                    self.fringe_program["u_colour"].value = part.fill
+                    b.fringe.render(mgl.LINES_ADJACENCY)
             if b.outline is not None:
                 b.outline.render(mgl.LINES_ADJACENCY)
+            if coverage:
+                ctx.disable(mgl.BLEND)
 
     def draw(self, vertices: np.ndarray, jaw_R, jaw_t, outlines: dict | None = None, *,
              skip_static_prefix: bool = False, parts: slice | None = None) -> None:

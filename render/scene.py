@@ -383,11 +383,15 @@ class Renderer:
     in 0..1 or a colour string (see :func:`parse_background`; ``None``: :func:`default_background`);
     ``layout`` one of :data:`render.overlays.LAYOUTS`;
     ``msaa`` samples per pixel for antialiasing (0 or 1: none; capped at what the driver offers).
+    ``diagram_antialias`` how the sagittal diagram antialiases when ``msaa`` asks for it:
+    ``coverage`` (default) draws its fixed layer once with ``msaa`` samples and each frame's moving
+    parts single-sampled, outlines and uncovered fill borders blended with their coverage of each
+    pixel (see :meth:`render.diagram.SagittalDiagram.draw_parts`); ``msaa`` multisamples every frame.
     Use as a context manager or call :meth:`close` to free the OpenGL context.
     """
 
     def __init__(self, model, *, size=(640, 480), view: str = "sagittal", background=None,
-                 msaa: int = 4, layout: str = "plain"):
+                 msaa: int = 4, layout: str = "plain", diagram_antialias: str = "coverage"):
         import moderngl
 
         from .overlays import CaptionPainter, EpgInset, check_layout
@@ -435,20 +439,31 @@ class Renderer:
 
             self._diagram = SagittalDiagram(ctx, model, self.width, self.height)
             self._kept_picture, self._kept_box = None, (0, 0, 0, 0)
+            if diagram_antialias not in ("coverage", "msaa"):
+                raise ValueError(f"diagram_antialias: expected 'coverage' or 'msaa', got {diagram_antialias!r}")
+            # Antialiased by coverage, the moving parts are drawn single-sampled: on llvmpipe
+            # multisampling costs most of a frame (each fill written per sample, and the resolve)
+            self._coverage = bool(self.samples) and diagram_antialias == "coverage"
+            if self._coverage:
+                self._target.release()
+                self._target = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=4)])
             # The fixed parts drawn before anything moves (the head's skin, the airway, the
-            # pharyngeal wall, the nasal cavity: most of the picture's area) are drawn once, here;
-            # each frame starts from a copy of them instead of a cleared picture.
+            # pharyngeal wall, the nasal cavity: most of the picture's area) are drawn once, here
+            # (multisampled when antialiased); each frame starts from a copy of them instead of a
+            # cleared picture.
             self._background = None
             if self._diagram.static_prefix:
-                if self.samples:
-                    self._background = ctx.framebuffer(
-                        color_attachments=[ctx.renderbuffer(size, components=4, samples=self.samples)])
-                else:
-                    self._background = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=4)])
-                self._background.use()
+                layer = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=4,
+                                                                            samples=self.samples)])
+                layer.use()
                 ctx.viewport = (0, 0, self.width, self.height)
                 ctx.clear(*self.background, 1.0)
                 self._diagram.draw_static_prefix()
+                self._background = layer
+                if self._coverage:  # resolved once: the frames are single-sampled
+                    self._background = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=4)])
+                    ctx.copy_framebuffer(self._background, layer)
+                    layer.release()
             return
         self._surface = load_program(ctx, "surface")
         self._vertexlit = load_program(ctx, "vertexlit")
@@ -777,11 +792,12 @@ class Renderer:
             else:
                 ctx.clear(*self.background, 1.0, depth=1.0)
             diagram.draw_parts(slice(diagram.static_prefix if self._background is not None else 0,
-                                     len(diagram.parts)))
-            if self.samples:
+                                     len(diagram.parts)), coverage=self._coverage)
+            multisampled = self.samples and not self._coverage
+            if multisampled:
                 ctx.copy_framebuffer(self._resolve, self._target)
             self._target.scissor = None
-            source = self._resolve if self.samples else self._target
+            source = self._resolve if multisampled else self._target
             if self._kept_picture is None:
                 self._kept_picture = np.empty((self.height, self.width, 3), np.uint8)
             x, y, w, h = dirty

@@ -223,3 +223,32 @@ def test_readme_shows_every_phone_still_the_tool_makes():
         name = "docs/" + run[run.index("-o") + 1].rsplit("/", 1)[-1]
         assert f"]({name})" in readme, name
         assert (REPO / name).is_file(), name
+
+
+def intermediate(image) -> np.ndarray:
+    """Pixels of none of the diagram's colours: the antialiased edges' blends."""
+    from render import diagram as d
+
+    palette = np.round(np.array([d.PAPER, d.OUTLINE, d.TONGUE, d.BONE, d.TOOTH, d.SOFT_TISSUE, d.SKIN, d.LIP,
+                                 d.PHARYNX, d.CARTILAGE]) * 255).astype(int)
+    distance = np.abs(image.astype(int)[..., None, :] - palette).sum(axis=-1).min(axis=-1)
+    return distance > 6
+
+
+@pytest.mark.parametrize("size", [(320, 240), (640, 480)])
+def test_antialiasing_by_coverage_is_as_smooth_as_4x_msaa(words, size):
+    # the single-sampled frames (outlines and bare fill borders blended with their coverage) against
+    # the same frames multisampled 4x: as many blended edge pixels, the same picture within a
+    # fraction of a level on average and within a few levels nearly everywhere; aliased, no blends
+    apa = words["apa"]
+    pictures = {}
+    for name, options in (("coverage", {}), ("msaa", {"diagram_antialias": "msaa"}), ("aliased", {"msaa": 0})):
+        with Renderer(apa.model, size=size, view="sagittal", **options) as r:
+            pictures[name] = [r.render(*_pose_of(apa, t, r)) for t in (phone_mid(apa, "p"), phone_mid(apa, "ɑː"))]
+    for coverage, msaa, aliased in zip(pictures["coverage"], pictures["msaa"], pictures["aliased"]):
+        blends, msaa_blends = intermediate(coverage).sum(), intermediate(msaa).sum()
+        assert intermediate(aliased).sum() == 0 and msaa_blends > 0.01 * size[0] * size[1]
+        assert blends >= 0.9 * msaa_blends, (int(blends), int(msaa_blends))
+        difference = np.abs(coverage.astype(int) - msaa).max(axis=2)
+        assert difference.mean() < 0.6 and np.abs(aliased.astype(int) - msaa).max(axis=2).mean() > difference.mean() * 2
+        assert np.percentile(difference, 99) <= 25, np.percentile(difference, 99)
