@@ -62,6 +62,77 @@ def _mono_float(audio, sample_rate) -> tuple[np.ndarray, int]:
     return np.clip(samples, -1.0, 1.0), int(sample_rate)
 
 
+class YuvFrames:
+    """RGB pictures to H.264's yuv420p (BT.601, limited range: swscale's conversion, within one
+    level), converting only the part of each picture that changed since the one before.
+
+    A video's frames differ from one another in a box round the moving articulators; the rest
+    of the picture is the same pixels. Each frame is compared with the last (eight bytes at a
+    time), the smallest box of even rows and columns holding every change is converted in NumPy
+    (integer arithmetic, no BLAS), and the kept planes are copied into a new frame for the encoder.
+    ``width`` and ``height`` even pixels.
+    """
+
+    def __init__(self, width: int, height: int):
+        self.width, self.height = int(width), int(height)
+        self.last = None
+        self.planes = np.empty((self.height * 3 // 2, self.width), np.uint8)  # PyAV's yuv420p layout
+        flat = self.planes.reshape(-1)
+        n, q = self.width * self.height, (self.width // 2) * (self.height // 2)
+        self.y = flat[:n].reshape(self.height, self.width)
+        self.u = flat[n:n + q].reshape(self.height // 2, self.width // 2)
+        self.v = flat[n + q:n + 2 * q].reshape(self.height // 2, self.width // 2)
+
+    def changed_box(self, rgb: np.ndarray) -> tuple[int, int, int, int] | None:
+        """(row0, row1, col0, col1) of the even-aligned box holding every pixel that differs from
+        the last picture (the whole picture the first time), or ``None`` when none does."""
+        if self.last is None:
+            return 0, self.height, 0, self.width
+        row_bytes = self.width * 3
+        if row_bytes % 8 == 0:
+            a, b = rgb.reshape(self.height, -1).view(np.uint64), self.last.reshape(self.height, -1).view(np.uint64)
+            unit = 8
+        else:
+            a, b, unit = rgb.reshape(self.height, -1), self.last.reshape(self.height, -1), 1
+        differs = a != b
+        rows = np.flatnonzero(differs.any(axis=1))
+        if len(rows) == 0:
+            return None
+        cols = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0))
+        r0, r1 = int(rows[0]) & ~1, min(self.height, (int(rows[-1]) + 2) & ~1)
+        c0 = (int(cols[0]) * unit // 3) & ~1
+        c1 = min(self.width, ((int(cols[-1]) + 1) * unit + 2) // 3 + 1)
+        c1 += c1 & 1
+        return r0, r1, c0, min(c1, self.width)
+
+    def frame(self, rgb: np.ndarray, av):
+        """A new PyAV yuv420p frame of ``rgb`` [shape=(height, width, 3)] uint8."""
+        rgb = np.ascontiguousarray(rgb)
+        box = self.changed_box(rgb)
+        if box is not None:
+            r0, r1, c0, c1 = box
+            part = rgb[r0:r1, c0:c1]
+            # (the weighted sum of a pixel fits in 16 bits; in-place products keep it to a few passes)
+            luma = part[..., 0] * np.uint16(66)
+            luma += part[..., 1] * np.uint16(129)
+            luma += part[..., 2] * np.uint16(25)
+            luma += 128
+            luma >>= 8
+            luma += 16
+            self.y[r0:r1, c0:c1] = luma
+            pairs = part[0::2].astype(np.int32)
+            pairs += part[1::2]
+            quad = pairs[:, 0::2] + pairs[:, 1::2]  # the four pixels of each chroma sample
+            red, green, blue = quad[..., 0], quad[..., 1], quad[..., 2]
+            self.u[r0 // 2:r1 // 2, c0 // 2:c1 // 2] = ((-38 * red - 74 * green + 112 * blue + 512) >> 10) + 128
+            self.v[r0 // 2:r1 // 2, c0 // 2:c1 // 2] = ((112 * red - 94 * green - 18 * blue + 512) >> 10) + 128
+            if self.last is None:
+                self.last = rgb.copy()
+            else:
+                self.last[r0:r1, c0:c1] = rgb[r0:r1, c0:c1]
+        return av.VideoFrame.from_ndarray(self.planes, format="yuv420p")
+
+
 class _Muxer:
     """Owns the container and both encoders; used from the encoder thread only."""
 
@@ -87,9 +158,10 @@ class _Muxer:
         self.samples_written = 0
         self.frames_written = 0
         self._av = av
+        self._yuv = YuvFrames(width, height)
 
     def add_frame(self, rgb: np.ndarray) -> None:
-        frame = self._av.VideoFrame.from_ndarray(rgb, format="rgb24")
+        frame = self._yuv.frame(rgb, self._av)
         frame.pts = self.frames_written
         for packet in self.video.encode(frame):
             self.container.mux(packet)
