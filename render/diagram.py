@@ -604,10 +604,13 @@ def _adjacency(indices: np.ndarray, closed: bool) -> np.ndarray:
     return np.stack([idx[np.maximum(k - 1, 0)], idx[k], idx[k + 1], idx[np.minimum(k + 2, n - 1)]], axis=1)
 
 
-def unoutlined_edges(triangles: np.ndarray, outline: np.ndarray, closed: bool) -> np.ndarray:
+def unoutlined_edges(triangles: np.ndarray, outline: np.ndarray, closed: bool,
+                     points: np.ndarray | None = None) -> np.ndarray:
     """The edges of a fill's border that its outline does not cover, each as (opposite corner,
     start, end, opposite corner) [shape=(k, 4)] indices (the layout of :file:`fringe.geom`): an edge
-    of exactly one triangle, whose third corner tells the inside from the outside."""
+    of exactly one triangle, whose third corner tells the inside from the outside. With the
+    fill's ``points`` [shape=(n, 2)], an edge with other triangles of the fill just beyond it is
+    left out."""
     t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     if len(t) == 0:
         return np.zeros((0, 4), np.int32)
@@ -628,7 +631,27 @@ def unoutlined_edges(triangles: np.ndarray, outline: np.ndarray, closed: bool) -
         return np.zeros((0, 4), np.int32)
     keep = np.asarray(keep)
     c, e = corners[keep], edges[keep]
+    if points is not None:  # an edge with the fill on its far side too (a seam in the mesh) needs no rim
+        p = np.asarray(points, dtype=np.float64)
+        a, b, inner = p[e[:, 0]], p[e[:, 1]], p[c]
+        d = b - a
+        normal = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        normal *= -np.sign(np.einsum("ij,ij->i", normal, inner - a))[:, None]
+        probe = 0.5 * (a + b) + 0.05 * normal       # just outside the edge
+        c, e = c[~_inside_any(probe, p[t])], e[~_inside_any(probe, p[t])]
     return np.stack([c, e[:, 0], e[:, 1], c], axis=1).astype(np.int32)
+
+
+def _inside_any(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Whether each point [shape=(k, 2)] lies inside any of the triangles [shape=(m, 3, 2)]."""
+    a, b, c = (triangles[None, :, i] for i in range(3))
+    q = points[:, None]
+
+    def side(u, v):
+        return (v[..., 0] - u[..., 0]) * (q[..., 1] - u[..., 1]) - (v[..., 1] - u[..., 1]) * (q[..., 0] - u[..., 0])
+
+    s1, s2, s3 = side(a, b), side(b, c), side(c, a)
+    return (((s1 > 0) & (s2 > 0) & (s3 > 0)) | ((s1 < 0) & (s2 < 0) & (s3 < 0))).any(axis=1)
 
 
 class _PartBuffers:
@@ -646,7 +669,7 @@ class _PartBuffers:
         outline = part.outline if part.outline is not None else np.arange(len(part.points))
         self.fringe = None
         if part.fill is not None:
-            rims = unoutlined_edges(triangles, outline, part.closed)
+            rims = unoutlined_edges(triangles, outline, part.closed, part.points)
             if len(rims):
                 self.fringe_ibo = ctx.buffer(np.ascontiguousarray(rims).tobytes())
                 self.fringe = ctx.vertex_array(fringe_program, [(self.vbo, "2f", "in_position")],

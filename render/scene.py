@@ -770,9 +770,10 @@ class Renderer:
         """The sagittal diagram's picture, redrawn only where it can have changed.
 
         Outside the box that holds the moving parts in this frame and in the one before, the
-        picture is the static parts' alone, the same in both frames: the box is restored from the
-        static layer, drawn, resolved from the multisamples and read back; the rest of the picture
-        is kept from before (on llvmpipe every step costs in proportion to the pixels it touches).
+        picture is the static parts' alone, the same in both frames: the framebuffer starts as a
+        copy of the static layer, the box is drawn (resolved from the multisamples when they are
+        drawn each frame) and read back; the rest of the picture is kept from before (on llvmpipe
+        drawing and reading cost in proportion to the pixels they touch).
         The pixels are those of a whole redraw (the scissor only leaves pixels alone)."""
         ctx = self.ctx
         diagram = self._diagram
@@ -785,11 +786,13 @@ class Renderer:
         self._target.use()
         ctx.viewport = (0, 0, self.width, self.height)
         if dirty[2] and dirty[3]:
-            # rows of the flipped projection run top first, so the scissor's y is the picture's row
-            self._target.scissor = dirty
+            # the whole static layer is copied (a plain copy; llvmpipe draws a scissored one as a
+            # textured quad, ten times slower): only the box is drawn and read back
             if self._background is not None:
                 ctx.copy_framebuffer(self._target, self._background)
-            else:
+            # rows of the flipped projection run top first, so the scissor's y is the picture's row
+            self._target.scissor = dirty
+            if self._background is None:
                 ctx.clear(*self.background, 1.0, depth=1.0)
             diagram.draw_parts(slice(diagram.static_prefix if self._background is not None else 0,
                                      len(diagram.parts)), coverage=self._coverage)
