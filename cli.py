@@ -482,18 +482,19 @@ def run_epg(args) -> int:
 
         timeline = timeline_from_input(text, rate=args.rate, user_lexicons=args.lexicon, rules=rules)
         result = result_from_timeline(timeline, model=model, collisions=args.collisions, rules=rules)
+    if kind == ".json":  # chunk by chunk: what the file gives of each frame, nothing more
+        from synth.epg_json import write_epg_json
+        from synth.stream import epg_json_chunks
+
+        frames = write_epg_json(out, epg_json_chunks(model, result.trajectories, collisions=args.collisions), model,
+                                result.timeline)
+        info(args, f"wrote {frames} EPG frames to {out}")
+        return 0
     epg, timeline = result.epg, result.timeline
     if kind == ".png":
         from render.palatogram import write_palatograms
 
         write_palatograms(out, epg, model, timeline=timeline, mode="strip" if args.strip else None)
-    elif kind == ".json":
-        import json
-
-        from synth.epg import epg_frames_to_json
-
-        write_text_atomic(out, json.dumps(epg_frames_to_json(epg, model, timeline, shapes=result.shapes),
-                                          ensure_ascii=False) + "\n")
     else:
         from synth.epg import epg_frames_to_csv
 

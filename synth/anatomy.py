@@ -118,66 +118,85 @@ def _to_jaw(points, shapes):
     return np.matmul(points - shapes.jaw_translation[:, None, :], shapes.jaw_rotation)
 
 
-def _keep_in_front(points, face, z_low, z_high):
-    """Move points [shape=(n, k, 3)] lying within the teeth band ``z_low..z_high`` and behind the
-    labial face (``face`` [shape=(m, 2)]: y, x) onto it, less the clearance. In place."""
+def _keep_in_front(points, face, bands) -> np.ndarray:
+    """Move points [shape=(n, k, 3)] lying within one of the teeth ``bands`` ((z_low, z_high) pairs)
+    and behind the labial face (``face`` [shape=(m, 2)]: y, x) onto it, less the clearance. In
+    place; returns where points moved [shape=(n, k)]. (One pass over several bands moves the same
+    points as one pass per band: a point moved onto the face is not behind it for the next.)"""
     y, x, z = points[..., 1], points[..., 0], points[..., 2]
+    in_band = np.zeros(z.shape, bool)
+    for z_low, z_high in bands:
+        in_band |= (z >= z_low) & (z <= z_high)
+    in_band &= np.abs(y) <= face[-1, 0]
     limit = np.interp(y, face[:, 0], face[:, 1]) - TEETH_CLEARANCE_MM
-    inside = (z >= z_low) & (z <= z_high) & (np.abs(y) <= face[-1, 0]) & (x > limit)
+    inside = in_band & (x > limit)
     np.copyto(x, limit, where=inside)
+    return inside
 
 
-def _deformed(tract, part, activations):
-    rest = tract[f"{part}_vertices"]
-    table = (tract[f"{part}_weights"][:, :, None] * tract[f"{part}_directions"]).reshape(activations.shape[1], -1)
-    return rest[None] + (activations @ table).reshape(activations.shape[0], -1, 3)
+def _deformed(tract, part, activations, vertices=slice(None)):
+    """The rest positions of ``part``'s ``vertices`` plus the parameters' displacements, per frame
+    [shape=(n, k, 3)] mm."""
+    rest = tract[f"{part}_vertices"][vertices]
+    table = (tract[f"{part}_weights"][:, vertices, None] * tract[f"{part}_directions"][:, vertices])
+    return rest[None] + (activations @ table.reshape(activations.shape[1], -1)).reshape(activations.shape[0], -1, 3)
+
+
+def tongue_midline_vertices(model) -> np.ndarray:
+    """Indices [shape=(2, P)] of the two tongue vertices either side of the upper midline, plane by
+    plane from the tip (plane 20) to the root: their mean is the midline (see :func:`_tongue_midline`)."""
+    from synth.model_builder import N_UPPER, plane_start
+
+    first = np.array([plane_start(int(p)) for p in range(20, 0, -1)])
+    mid = N_UPPER // 2
+    return np.stack([first + mid - 1, first + mid])
 
 
 def _tongue_midline(model, shapes) -> tuple[np.ndarray, np.ndarray]:
     """The tongue's upper midline per frame, tip first: x and z [shape=(n, P)] mm."""
-    from synth.model_builder import N_UPPER, plane_start
-
-    planes = np.arange(20, 0, -1)
-    first = np.array([plane_start(int(p)) for p in planes])
-    mid = N_UPPER // 2
+    left, right = tongue_midline_vertices(model)
     v = shapes.vertices
-    top = 0.5 * (v[:, first + mid - 1] + v[:, first + mid])
+    top = 0.5 * (v[:, left] + v[:, right])
     return top[..., 0], top[..., 2]
 
 
-def tract_shapes(model, shapes: Shapes) -> TractShapes:
-    """Lips and velum for every frame of ``shapes`` with their collisions resolved, and the lip and
-    velum measures (see the module docstring)."""
-    tract = _require(model)
-    meta = model.metadata
-    lips, velum_meta, teeth = meta["lips"], meta["velum"], meta["teeth"]
-    n = shapes.vertices.shape[0]
-    columns, rows, edge_row = int(lips["columns"]), int(lips["rows"]), int(lips["edge_row"])
-    lip_a = _activations(model, shapes, lips["parameters"])
+def _lip_grids(model, shapes, lip_a, columns) -> tuple[np.ndarray, np.ndarray]:
+    """Upper and lower lip of the lip ``columns`` (indices) [shape=(n, c, R, 3)] mm, collisions
+    resolved: in front of the teeth and against each other. Every step works on a vertex or a
+    column alone, so a column comes out the same whichever other columns are computed with it
+    (tests/test_epg.py checks it against all columns)."""
+    tract, meta = model.tract, model.metadata
+    lips, teeth = meta["lips"], meta["teeth"]
+    n = lip_a.shape[0]
+    rows = int(lips["rows"])
+    columns = np.asarray(columns, dtype=np.intp)
+    vertices = (columns[:, None] * rows + np.arange(rows)).reshape(-1)
     # the jaw carries the lower lip; the mouth's corners are shared by both lips, so towards the
     # corners the lower lip follows the jaw less and the upper lip more, half each at the corner
-    u = np.repeat(np.linspace(-1.0, 1.0, columns), rows)
+    u = np.repeat(np.linspace(-1.0, 1.0, int(lips["columns"]))[columns], rows)
     share = (0.5 * np.abs(u) ** 3)[None, :, None]
-    upper_own = _deformed(tract, "upper_lip", lip_a)
-    lower_own = _deformed(tract, "lower_lip", lip_a)
+    upper_own = _deformed(tract, "upper_lip", lip_a, vertices)
+    lower_own = _deformed(tract, "lower_lip", lip_a, vertices)
     upper = upper_own + share * (_to_world(upper_own, shapes) - upper_own)
     lower = lower_own + (1.0 - share) * (_to_world(lower_own, shapes) - lower_own)
     upper_face, lower_face = tract["upper_labial_face"], tract["lower_labial_face"]
 
+    upper_bands = (teeth["upper_crown_z"], teeth["upper_gum_z"])
+    lower_bands = ((teeth["lower_gum_z"][0], teeth["lower_crown_z"][1]),)
+    rotation, translation = np.asarray(shapes.jaw_rotation), np.asarray(shapes.jaw_translation)
+
     def in_front_of_the_teeth(lip):
-        _keep_in_front(lip, upper_face, *teeth["upper_crown_z"])
-        _keep_in_front(lip, upper_face, *teeth["upper_gum_z"])
+        _keep_in_front(lip, upper_face, upper_bands)
         local = _to_jaw(lip, shapes)
-        before = local.copy()
-        _keep_in_front(local, lower_face, teeth["lower_gum_z"][0], teeth["lower_crown_z"][1])
-        moved = np.any(local != before, axis=-1)
-        lip[:] = np.where(moved[..., None], _to_world(local, shapes), lip)
+        moved = _keep_in_front(local, lower_face, lower_bands)
+        frame = np.nonzero(moved)[0]   # only the points moved in the jaw's frame go back to the world
+        lip[moved] = np.matmul(rotation[frame], local[moved][..., None])[..., 0] + translation[frame]
 
     for lip in (upper, lower):
         in_front_of_the_teeth(lip)
     # lips against each other, column by column: overlapping red edges meet half-way
-    u_grid = upper.reshape(n, columns, rows, 3)
-    l_grid = lower.reshape(n, columns, rows, 3)
+    u_grid = upper.reshape(n, len(columns), rows, 3)
+    l_grid = lower.reshape(n, len(columns), rows, 3)
     u_low = u_grid[..., 2].min(axis=2)
     top = l_grid[..., 2].argmax(axis=2)
     l_high = np.take_along_axis(l_grid[..., 2], top[..., None], 2)[..., 0]
@@ -190,44 +209,115 @@ def tract_shapes(model, shapes: Shapes) -> TractShapes:
     meet = np.where(at_teeth, l_high, meet)
     u_grid[..., 2] = np.where(overlap[..., None], np.maximum(u_grid[..., 2], meet[..., None]), u_grid[..., 2])
     l_grid[..., 2] = np.where(overlap[..., None], np.minimum(l_grid[..., 2], meet[..., None]), l_grid[..., 2])
-    upper, lower = u_grid.reshape(n, -1, 3), l_grid.reshape(n, -1, 3)
     for lip in (upper, lower):   # pressed up or down, a lip may have reached the teeth: in front again (x only)
         pressed_z = lip[..., 2].copy()
         in_front_of_the_teeth(lip)
         lip[..., 2] = pressed_z
+    return u_grid, l_grid
 
+
+def _lip_gap(u_grid, l_grid, edge_row) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gap per column [shape=(n, c)], the columns' lateral place [shape=(n, c)] and the largest gap
+    over the central columns [shape=(n,)] mm."""
     gap = np.maximum(u_grid[..., 2].min(axis=2) - l_grid[..., 2].max(axis=2), 0.0)       # (n, C)
     column_y = 0.5 * (u_grid[:, :, edge_row, 1] + l_grid[:, :, edge_row, 1])
     central = np.abs(column_y) <= CENTRAL_HALF_WIDTH_MM
-    lip_gap = np.where(central, gap, 0.0).max(axis=1)
-    mouth_width = np.abs(u_grid[:, -1, edge_row, 1] - u_grid[:, 0, edge_row, 1])
-    opening = _length_above(column_y, gap, OPENING_THRESHOLD_MM)
-    near_mid = np.abs(np.concatenate([u_grid[..., 1], l_grid[..., 1]], axis=2)) <= CENTRAL_HALF_WIDTH_MM
-    front_x = np.where(near_mid, np.concatenate([u_grid[..., 0], l_grid[..., 0]], axis=2), np.inf)
-    protrusion = -front_x.reshape(n, -1).min(axis=1)
-    labiodental = _labiodental_gap(l_grid, upper_face, teeth["upper_crown_z"])
+    lip_gap = np.where(central, gap, 0.0).max(axis=1, initial=0.0)
+    return gap, column_y, lip_gap
 
-    # velum: lowered onto the dorsum it rests there; it cannot pass the pharyngeal wall
-    vo = _activations(model, shapes, velum_meta["parameters"])
-    velum = _deformed(tract, "velum", vo)
-    tx, tz = _tongue_midline(model, shapes)
-    order = np.argsort(tx, axis=1)
-    tx, tz = np.take_along_axis(tx, order, 1), np.take_along_axis(tz, order, 1)
+
+def _velum(model, shapes, tongue_x, tongue_z, vertices=slice(None)) -> np.ndarray:
+    """The velum's ``vertices`` per frame [shape=(n, k, 3)] mm: lowered onto the dorsum (the tongue's
+    midline ``tongue_x``/``tongue_z`` [shape=(n, P)]) it rests there; it cannot pass the pharyngeal wall."""
+    tract = model.tract
+    vo = _activations(model, shapes, model.metadata["velum"]["parameters"])
+    velum = _deformed(tract, "velum", vo, vertices)
+    order = np.argsort(tongue_x, axis=1)
+    tx, tz = np.take_along_axis(tongue_x, order, 1), np.take_along_axis(tongue_z, order, 1)
     floor = _interp_rows(velum[..., 0], tx, tz)
     below = (velum[..., 0] >= tx[:, :1]) & (velum[..., 0] <= tx[:, -1:]) & (velum[..., 2] < floor)
     np.copyto(velum[..., 2], floor, where=below)
     wall = tract["outline_pharynx_wall"]
     wall_x = _wall_x(wall, velum[..., 2])
     np.copyto(velum[..., 0], wall_x, where=velum[..., 0] > wall_x)
-    nasal = tract["velum_nasal_side"]
-    mid = nasal & (np.abs(tract["velum_vertices"][:, 1]) <= 3.0)
-    velum_gap = (_wall_x(wall, velum[:, mid, 2]) - velum[:, mid, 0]).min(axis=1)
-    velum_gap = np.maximum(velum_gap, 0.0)
-    port = np.pi / 4.0 * float(velum_meta["port_width_mm"]) * velum_gap / 100.0
+    return velum
+
+
+def _port_midline(model) -> np.ndarray:
+    """The velum's vertices on its nasal side within 3 mm of the midline (bool [shape=(M,)]): the
+    velopharyngeal gap is measured there."""
+    tract = model.tract
+    return tract["velum_nasal_side"] & (np.abs(tract["velum_vertices"][:, 1]) <= 3.0)
+
+
+def _port(model, velum_mid) -> tuple[np.ndarray, np.ndarray]:
+    """Velopharyngeal gap (mm) and port area (cm²) [shape=(n,)] from the velum's port midline vertices."""
+    wall = model.tract["outline_pharynx_wall"]
+    velum_gap = np.maximum((_wall_x(wall, velum_mid[..., 2]) - velum_mid[..., 0]).min(axis=1), 0.0)
+    port = np.pi / 4.0 * float(model.metadata["velum"]["port_width_mm"]) * velum_gap / 100.0
+    return velum_gap, port
+
+
+def tract_shapes(model, shapes: Shapes) -> TractShapes:
+    """Lips and velum for every frame of ``shapes`` with their collisions resolved, and the lip and
+    velum measures (see the module docstring)."""
+    _require(model)
+    meta = model.metadata
+    lips, teeth = meta["lips"], meta["teeth"]
+    n = shapes.vertices.shape[0]
+    columns, edge_row = int(lips["columns"]), int(lips["edge_row"])
+    lip_a = _activations(model, shapes, lips["parameters"])
+    u_grid, l_grid = _lip_grids(model, shapes, lip_a, np.arange(columns))
+    upper, lower = u_grid.reshape(n, -1, 3), l_grid.reshape(n, -1, 3)
+    gap, column_y, lip_gap = _lip_gap(u_grid, l_grid, edge_row)
+    mouth_width = np.abs(u_grid[:, -1, edge_row, 1] - u_grid[:, 0, edge_row, 1])
+    opening = _length_above(column_y, gap, OPENING_THRESHOLD_MM)
+    near_mid = np.abs(np.concatenate([u_grid[..., 1], l_grid[..., 1]], axis=2)) <= CENTRAL_HALF_WIDTH_MM
+    front_x = np.where(near_mid, np.concatenate([u_grid[..., 0], l_grid[..., 0]], axis=2), np.inf)
+    protrusion = -front_x.reshape(n, -1).min(axis=1)
+    labiodental = _labiodental_gap(l_grid, model.tract["upper_labial_face"], teeth["upper_crown_z"])
+
+    velum = _velum(model, shapes, *_tongue_midline(model, shapes))
+    velum_gap, port = _port(model, velum[:, _port_midline(model)])
     return TractShapes(times_s=np.asarray(shapes.times_s, float), upper_lip=upper, lower_lip=lower, velum=velum,
                        lip_gap_mm=lip_gap, lip_gap_profile_mm=gap, lip_column_y_mm=column_y,
                        mouth_width_mm=mouth_width, opening_width_mm=opening, lip_protrusion_mm=protrusion,
                        labiodental_gap_mm=labiodental, velum_gap_mm=velum_gap, port_area_cm2=port)
+
+
+def lip_gap_and_port_area(model, shapes: Shapes, tongue_midline: tuple[np.ndarray, np.ndarray] | None = None
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """``lip_gap_mm`` and ``port_area_cm2`` [shape=(n,)] of :func:`tract_shapes`, the same numbers,
+    made from the parts they depend on alone: the lip columns that lie in the central 10 mm in some
+    frame and the velum's port midline. ``shapes`` gives the activations and the jaw pose (its
+    vertices need only be the tongue's midline when that is given: ``tongue_midline`` = x and z
+    [shape=(n, P)] mm of :func:`tongue_midline_vertices`' mean, tip first)."""
+    _require(model)
+    lips = model.metadata["lips"]
+    n = np.asarray(shapes.jaw_rotation).shape[0]
+    columns, rows, edge_row = int(lips["columns"]), int(lips["rows"]), int(lips["edge_row"])
+    lip_a = _activations(model, shapes, lips["parameters"])
+    wanted = np.arange(columns)
+    if _turns_about_y(shapes):
+        # Then no step moves a lip vertex sideways: a column's place is that of its deformed red
+        # edge, and only the columns that are ever central can give the gap.
+        edge = np.arange(columns) * rows + edge_row
+        column_y = 0.5 * (_deformed(model.tract, "upper_lip", lip_a, edge)[..., 1]
+                          + _deformed(model.tract, "lower_lip", lip_a, edge)[..., 1])
+        wanted = np.nonzero((np.abs(column_y) <= CENTRAL_HALF_WIDTH_MM).any(axis=0))[0]
+    if wanted.size:
+        lip_gap = _lip_gap(*_lip_grids(model, shapes, lip_a, wanted), edge_row)[2]
+    else:
+        lip_gap = np.zeros(n)
+    tongue_x, tongue_z = tongue_midline if tongue_midline is not None else _tongue_midline(model, shapes)
+    velum_mid = _velum(model, shapes, tongue_x, tongue_z, np.nonzero(_port_midline(model))[0])
+    return lip_gap, _port(model, velum_mid)[1]
+
+
+def _turns_about_y(shapes) -> bool:
+    """Whether every frame's jaw pose is a rotation about the y axis with no sideways shift."""
+    r, t = np.asarray(shapes.jaw_rotation), np.asarray(shapes.jaw_translation)
+    return bool(np.all(r[:, 1, :] == (0.0, 1.0, 0.0)) and np.all(r[:, [0, 2], 1] == 0.0) and np.all(t[:, 1] == 0.0))
 
 
 def _wall_x(wall, z):

@@ -234,6 +234,13 @@ def pattern_rows(contacts, rows=None, columns=None) -> list[str]:
 
 def pattern_rows_of_frames(contacts, rows=None, columns=None) -> list[list[str]]:
     """:func:`pattern_rows` of every frame of ``contacts`` [shape=(n, 62)], all frames at once."""
+    grid = pattern_grid(contacts, rows, columns)
+    strings = grid.view("S8").reshape(grid.shape[0], 8).astype(str)  # one 8-character string per row
+    return strings.tolist()
+
+
+def pattern_grid(contacts, rows=None, columns=None) -> np.ndarray:
+    """The characters of :func:`pattern_rows` for every frame [shape=(n, 64)] uint8 (row 1 first)."""
     c = np.asarray(contacts, bool)
     if c.ndim != 2 or c.shape[1] != N_ELECTRODES:
         raise IntraoralError(f"contacts: expected (frames, 62) electrodes, got shape {c.shape}")
@@ -243,8 +250,7 @@ def pattern_rows_of_frames(contacts, rows=None, columns=None) -> list[list[str]]
     place = (np.asarray(rows, dtype=np.intp) - 1) * 8 + (np.asarray(columns, dtype=np.intp) - 1)
     grid = np.full((c.shape[0], 64), ord("."), dtype=np.uint8)
     grid[:, place] = np.where(c, ord("1"), ord("0"))
-    strings = grid.view("S8").reshape(c.shape[0], 8).astype(str)  # one 8-character string per row
-    return strings.tolist()
+    return grid
 
 
 def epg_frames_to_json(epg: EpgFrames, model=None, timeline=None, shapes=None) -> dict:
@@ -253,8 +259,28 @@ def epg_frames_to_json(epg: EpgFrames, model=None, timeline=None, shapes=None) -
     With ``shapes`` (the frames' :class:`~synth.types.Shapes`), each frame also gives the
     articulators' values as the model applied them (``parameters``: name -> activation, the
     articulator table's order), and with a model that has lips and a velum its ``lip_gap_mm`` and
-    ``port_area_cm2`` (see :mod:`synth.anatomy`).
+    ``port_area_cm2`` (see :mod:`synth.anatomy`). :func:`synth.epg_json.write_epg_json` writes the
+    same text faster, chunk by chunk.
     """
+    activations = names = gap = port = None
+    if shapes is not None and shapes.activations is not None:
+        activations, names = shapes.activations, list(shapes.parameters)
+        from synth.anatomy import has_tract, lip_gap_and_port_area
+
+        if has_tract(model):
+            gap, port = lip_gap_and_port_area(model, shapes)
+    out = {"electrodes": N_ELECTRODES, "frames": frame_dicts(epg, model, activations, names, gap, port)}
+    if timeline is not None:
+        out["phones"] = [{"phone": p.phone, "start": round(p.start, 4), "end": round(p.end, 4)}
+                         for p in timeline.phones]
+    return out
+
+
+def frame_dicts(epg: EpgFrames, model=None, activations=None, names=None, lip_gap_mm=None,
+                port_area_cm2=None) -> list[dict]:
+    """The ``frames`` of :func:`epg_frames_to_json`: time, pattern, cog, lat, and ``parameters``
+    (``activations`` [shape=(n, P)] named by ``names``), ``lip_gap_mm`` and ``port_area_cm2``
+    [shape=(n,)] where given."""
     rows = getattr(model, "electrode_rows", None)
     cols = getattr(model, "electrode_columns", None)
     patterns = pattern_rows_of_frames(epg.contacts, rows, cols)
@@ -264,22 +290,13 @@ def epg_frames_to_json(epg: EpgFrames, model=None, timeline=None, shapes=None) -
 
     frames = [{"time": t, "pattern": p, "cog": g, "lat": l}
               for t, p, g, l in zip(rounded(epg.times_s), patterns, rounded(epg.cog), rounded(epg.lat))]
-    if shapes is not None and shapes.activations is not None:
-        names = list(shapes.parameters)
-        for frame, row in zip(frames, np.round(shapes.activations, 4).tolist()):
+    if activations is not None:
+        for frame, row in zip(frames, np.round(activations, 4).tolist()):
             frame["parameters"] = dict(zip(names, row))
-        from synth.anatomy import has_tract, tract_shapes
-
-        if has_tract(model):
-            tract = tract_shapes(model, shapes)
-            for frame, gap, port in zip(frames, np.round(tract.lip_gap_mm, 3).tolist(),
-                                        np.round(tract.port_area_cm2, 4).tolist()):
-                frame.update(lip_gap_mm=gap, port_area_cm2=port)
-    out = {"electrodes": N_ELECTRODES, "frames": frames}
-    if timeline is not None:
-        out["phones"] = [{"phone": p.phone, "start": round(p.start, 4), "end": round(p.end, 4)}
-                         for p in timeline.phones]
-    return out
+    if lip_gap_mm is not None:
+        for frame, gap, port in zip(frames, np.round(lip_gap_mm, 3).tolist(), np.round(port_area_cm2, 4).tolist()):
+            frame.update(lip_gap_mm=gap, port_area_cm2=port)
+    return frames
 
 
 def epg_frames_to_csv(epg: EpgFrames, model=None) -> str:

@@ -91,6 +91,42 @@ def epg_chunks(model, trajectories: Trajectories, *, collisions: str = "grid",
         yield virtual_epg_of_candidates(model, shapes.vertices, times[start:stop])
 
 
+def epg_json_chunks(model, trajectories: Trajectories, *, collisions: str = "grid",
+                    chunk_frames: int = CHUNK_FRAMES):
+    """What the EPG JSON file gives, chunk by chunk (:class:`synth.epg_json.EpgChunk`): the EPG, the
+    activations as applied, and with lips and velum the lip gap and port area
+    (:func:`synth.anatomy.lip_gap_and_port_area`). Only the vertices the contact test reads and the
+    tongue's midline (on which a lowered velum rests) are deformed and corrected."""
+    from synth.anatomy import has_tract, lip_gap_and_port_area, tongue_midline_vertices
+    from synth.collision import resolve_collisions
+    from synth.epg import candidate_vertices, virtual_epg_of_candidates
+    from synth.epg_json import EpgChunk
+    from synth.model import deform
+
+    tract = has_tract(model)
+    cache = model.__dict__.setdefault("_epg_cache", {})
+    if "json_view" not in cache:
+        candidates = candidate_vertices(model)
+        midline = tongue_midline_vertices(model) if tract else np.zeros((2, 0), np.intp)
+        ids = np.union1d(candidates, midline.reshape(-1))
+        cache["json_view"] = (_CandidateView(model, ids), np.searchsorted(ids, candidates),
+                              np.searchsorted(ids, midline))
+    view, candidate_at, midline_at = cache["json_view"]
+    values = np.asarray(trajectories.values)
+    times = np.asarray(trajectories.times_s, dtype=float)
+    step = max(1, int(chunk_frames))
+    for start in range(0, values.shape[0], step):
+        stop = min(start + step, values.shape[0])
+        planned = deform(view, values[start:stop], times[start:stop], parameters=trajectories.parameters, warn=False)
+        shapes = resolve_collisions(view, planned, method=collisions)
+        epg = virtual_epg_of_candidates(model, np.take(shapes.vertices, candidate_at, axis=1), times[start:stop])
+        chunk = EpgChunk(epg=epg, activations=shapes.activations, parameters=tuple(shapes.parameters))
+        if tract:
+            top = 0.5 * (shapes.vertices[:, midline_at[0]] + shapes.vertices[:, midline_at[1]])
+            chunk.lip_gap_mm, chunk.port_area_cm2 = lip_gap_and_port_area(model, shapes, (top[..., 0], top[..., 2]))
+        yield chunk
+
+
 def concatenate(chunks) -> tuple[Shapes, EpgFrames]:
     """The ``(shapes, epg)`` chunks of :func:`shape_chunks` joined into one of each (all frames)."""
     shapes_parts, epg_parts = zip(*chunks)
