@@ -150,7 +150,8 @@ in a child process; shorter ones in a thread (no start-up cost of about 0.3 s)."
 
 
 def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, sample_rate=None,
-                progress: bool = False, total_frames: int | None = None, encoder: str = "auto") -> int:
+                progress: bool = False, total_frames: int | None = None, encoder: str = "auto",
+                threads: int | None = None) -> int:
     """Encode RGB frames (and audio) into an MP4 at ``path``; return the number of video frames.
 
     ``frames_iter`` yields uint8 arrays [shape=(height, width, 3)] (even width and height); they
@@ -162,6 +163,8 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
     ``encoder``: ``thread`` encodes in a thread of this process; ``process`` in a child Python
     process fed through a pipe, which truly runs beside the renderer (moderngl keeps Python's GIL
     while llvmpipe draws, so an encoder thread mostly waits for it); ``auto`` picks by length.
+    ``threads``: x264's threads in ``thread`` mode (default one per CPU, up to 4; the encoder
+    process always uses one).
     """
     fps = check_fps(fps)
     if encoder not in ENCODERS:
@@ -183,7 +186,7 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
 
     frames = iter(frames_iter)
     try:
-        return _write_frames(path, frames, fps, samples, rate, bar, encoder)
+        return _write_frames(path, frames, fps, samples, rate, bar, encoder, threads)
     finally:
         if bar is not None:
             bar.close()
@@ -192,11 +195,11 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
             close()
 
 
-def _write_frames(path, frames, fps, samples, rate, bar, encoder: str) -> int:
-    return _write_frames_atomically(path, frames, fps, samples, rate, bar, encoder)
+def _write_frames(path, frames, fps, samples, rate, bar, encoder: str, threads: int | None = None) -> int:
+    return _write_frames_atomically(path, frames, fps, samples, rate, bar, encoder, threads)
 
 
-def _write_frames_atomically(path, frames, fps, samples, rate, bar, encoder: str) -> int:
+def _write_frames_atomically(path, frames, fps, samples, rate, bar, encoder: str, threads: int | None = None) -> int:
     with atomic_output(path) as tmp:
         first = next(frames, None)
         if first is None:
@@ -208,7 +211,7 @@ def _write_frames_atomically(path, frames, fps, samples, rate, bar, encoder: str
         if encoder == "process":
             sink = _ProcessSink(str(tmp), width, height, fps, samples, rate)
         else:
-            sink = _Muxer(str(tmp), width, height, fps, samples, rate)
+            sink = _Muxer(str(tmp), width, height, fps, samples, rate, threads=threads)
         try:
             n = _encode_all(sink, first, frames, (height, width), bar)
         except BaseException:
@@ -535,7 +538,8 @@ def caption_timeline(result):
 
 def write_result_video(result, path, *, view: str = "sagittal", size=(640, 480), fps=50, background=None,
                        msaa: int = 4, frames_dir=None, progress: bool = False, renderer=None,
-                       layout: str = "plain", caption: bool = False) -> int:
+                       layout: str = "plain", caption: bool = False, encoder: str = "auto",
+                       encoder_threads: int | None = None) -> int:
     """Render a :class:`synth.pipeline.Result` (shapes, EPG, audio) to an MP4 at ``path``.
 
     The video lasts ``result.duration_s`` (the audio's length when there is audio); the shapes are
@@ -544,7 +548,8 @@ def write_result_video(result, path, *, view: str = "sagittal", size=(640, 480),
     ``renderer`` an open :class:`~render.scene.Renderer` to draw with (its own view, size,
     background, msaa and layout then apply), e.g. one kept for many videos; ``layout`` ``plain`` or
     ``sagittal+epg`` (the live palatogram as an inset); ``caption`` writes the current word and
-    phone from ``result.timeline`` (:class:`IntraoralError` without one).
+    phone from ``result.timeline`` (:class:`IntraoralError` without one); ``encoder`` and
+    ``encoder_threads`` as :func:`write_video`'s ``encoder`` and ``threads``.
     """
     from pathlib import Path
 
@@ -567,7 +572,8 @@ def write_result_video(result, path, *, view: str = "sagittal", size=(640, 480),
         frames = _saving_frames(frames, frames_dir, written)
     try:
         return write_video(path, frames, fps=options["fps"], audio=result.audio, sample_rate=result.sample_rate,
-                           progress=progress, total_frames=video_frame_count(duration_s, options["fps"]))
+                           progress=progress, total_frames=video_frame_count(duration_s, options["fps"]),
+                           encoder=encoder, threads=encoder_threads)
     except BaseException:
         for png in written:  # no partial frame folder either
             png.unlink(missing_ok=True)

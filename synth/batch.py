@@ -22,7 +22,7 @@ import os
 import re
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
@@ -61,6 +61,10 @@ class Options:
     msaa: int = 4
     background: str | None = None
     model: str | None = None
+    workers_here: int = 1
+    """Worker processes sharing this machine's CPUs (set by :func:`run_batch`): with more than one,
+    each encodes its videos in its own process on its share of the CPUs (the other workers keep the
+    rest busy; an encoder process or x264 threads of its own would only cost start-up and contention)."""
 
 
 def parse_formats(text: str) -> tuple[str, ...]:
@@ -283,8 +287,11 @@ def _write_output(kind: str, target: Path, result, options: Options, *, view: st
     if kind == "mp4":
         renderer = _worker_renderer(model, options.model, checked["view"], checked["size"], checked["background"],
                                     options.msaa)
+        encoding = {}
+        if options.workers_here > 1:
+            encoding = {"encoder": "thread", "encoder_threads": max(1, (os.cpu_count() or 1) // options.workers_here)}
         result.write_video(target, view=view, size=options.size, fps=options.fps, background=options.background,
-                           msaa=options.msaa, renderer=renderer)
+                           msaa=options.msaa, renderer=renderer, **encoding)
     elif kind == "wav":
         from synth.audio import write_audio
 
@@ -350,6 +357,8 @@ def run_batch(manifest: str | os.PathLike, outdir: str | os.PathLike, options: O
     if workers < 1:
         raise IntraoralError(f"--workers {workers}: expected at least 1")
     rows = read_manifest(manifest)
+    if workers > 1 and (engine == "local" or address is None):  # all the workers on this machine
+        options = replace(options, workers_here=workers)
     if outdir.exists() and not outdir.is_dir():
         raise IntraoralError(f"{outdir}: exists and is not a folder")
     if not outdir.parent.is_dir():
@@ -411,6 +420,10 @@ def _reports(jobs: list[dict], *, engine: str, workers: int, address: str | None
     """Each job's report as it finishes (in the order they finish)."""
     if not jobs:
         return
+    if engine == "dask" or workers > 1:
+        # the longest rows first, so that no worker is left with a long one at the end while the
+        # others wait
+        jobs = sorted(jobs, key=expected_work, reverse=True)
     if engine == "dask":
         from synth.cluster import dask_reports
 
@@ -420,6 +433,15 @@ def _reports(jobs: list[dict], *, engine: str, workers: int, address: str | None
             yield make_row(job)
     else:
         yield from _pool_reports(jobs, workers, setup)
+
+
+def expected_work(job: dict) -> int:
+    """A row's size, to start the biggest first: its text's characters, or its timing file's bytes
+    (a TextGrid has some 60 bytes per phone, a text some 1.2 characters)."""
+    if "text" in job["fields"]:
+        return len(str(job["fields"]["text"]))
+    name_and_bytes = job["files"].get("timing")
+    return len(name_and_bytes[1]) // 50 if name_and_bytes else 0
 
 
 def _pool_reports(jobs: list[dict], workers: int, setup) -> Iterator[dict]:

@@ -160,3 +160,44 @@ def test_dask_cluster_makes_the_same_bytes_as_the_local_engine(tmp_path, timing_
     assert made == sorted(p.name for p in (tmp_path / "dask").iterdir() if p.name != "summary.jsonl")
     for name in made:
         assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "dask" / name).read_bytes(), name
+
+
+def test_parallel_workers_start_the_longest_rows_first_and_encode_in_process(tmp_path, monkeypatch):
+    from synth import batch
+
+    manifest = tmp_path / "rows.csv"
+    manifest.write_text("id,text\nshort,Hej.\nlong,Sju sjösjuka sjömän på ett skepp.\nmiddle,Barnen leker.\n",
+                        encoding="utf-8")
+    seen = {}
+
+    def pool(jobs, workers, setup):  # what the pool would be given, made here in order
+        seen["order"] = [job["id"] for job in jobs]
+        seen["workers_here"] = {job["options"].workers_here for job in jobs}
+        for job in jobs:
+            yield {"id": job["id"], "line": job["line"], "status": "failed", "seconds": 0.0, "error": "not made"}
+
+    monkeypatch.setattr(batch, "_pool_reports", pool)
+    batch.run_batch(manifest, tmp_path / "out", batch.Options(formats=("wav",)), workers=2)
+    assert seen == {"order": ["long", "middle", "short"], "workers_here": {2}}
+    # one worker: the manifest's order, and the video encoder as for a single synth
+    jobs = []
+    monkeypatch.setattr(batch, "make_row", lambda job: jobs.append(job) or {
+        "id": job["id"], "line": job["line"], "status": "failed", "seconds": 0.0, "error": "not made"})
+    batch.run_batch(manifest, tmp_path / "out1", batch.Options(formats=("wav",)), workers=1)
+    assert [job["id"] for job in jobs] == ["short", "long", "middle"] and jobs[0]["options"].workers_here == 1
+
+
+def test_a_worker_sharing_the_machine_encodes_in_process_on_its_share(tmp_path, monkeypatch):
+    from synth import batch
+    from synth.pipeline import synthesise
+
+    calls = []
+    result = synthesise("Hej.", voice="formant")
+    monkeypatch.setattr(type(result), "write_video", lambda self, target, **options: calls.append(options))
+    monkeypatch.setattr(batch, "_worker_renderer", lambda *args: "renderer")
+    for workers_here in (1, 2):
+        options = batch.Options(formats=("mp4",), workers_here=workers_here)
+        batch._write_output("mp4", tmp_path / "x.mp4", result, options, view="sagittal",
+                            checked={"view": "sagittal", "size": (32, 24), "background": None}, model=result.model)
+    assert "encoder" not in calls[0]
+    assert calls[1]["encoder"] == "thread" and calls[1]["encoder_threads"] == max(1, (os.cpu_count() or 1) // 2)
