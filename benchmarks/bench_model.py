@@ -3,9 +3,10 @@
 Prints ms/frame for deformation (Eq. 1), collision handling (grid method, section 4.1.2) and
 virtual EPG, each as a ratio to the paper's 10 ms/frame for collision handling, and the frames/s of
 all three together against the issue's target of 20,000 frames/s. Then the command end to end:
-``intraoral epg --trajectories F -o out.json`` on the same minute, as a new process each time, its
-start-up (the same command on a one-frame file) subtracted once; ``--against DIR`` times another
-checkout (e.g. a worktree of main) the same way, runs alternating, best of ``--repeats``.
+``intraoral epg --trajectories F -o out.json`` on the same minute through ``cli.main`` (reading the
+file, the stages, writing the JSON) in a new process after its start-up (the same command on a
+one-frame file first: imports, model, caches), ``--repeats`` times, median; ``--against DIR`` times
+another checkout (e.g. a worktree of main) the same way, alternating.
 
     python benchmarks/bench_model.py [--frames 6000] [--repeats 5] [--against DIR]
 """
@@ -91,25 +92,33 @@ def main(argv=None) -> int:
     return 0
 
 
-def _timed_run(root: Path, args: list[str]) -> tuple[float, float]:
-    """(wall s, CPU s) of ``python -m cli ARGS`` run from ``root``."""
-    import os
-    import resource
-    import subprocess
-
-    env = dict(os.environ, PYTHONPATH=str(root))
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "cli", *args], cwd=root, env=env, check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+END_TO_END_SCRIPT = """
+import json, os, sys, time
+sys.path.insert(0, {root!r})
+os.chdir({root!r})
+start = time.perf_counter()
+import cli
+one, minute, out, repeats = sys.argv[1:5]
+def run(source):
+    wall, cpu = time.perf_counter(), time.process_time()
+    code = cli.main(["epg", "--trajectories", source, "-o", out, "-q"])
+    assert code == 0, code
+    return time.perf_counter() - wall, time.process_time() - cpu
+run(one)  # start-up: imports, the model, its caches (paid once per process)
+startup = time.perf_counter() - start
+runs = [run(minute) for _ in range(int(repeats))]
+print(json.dumps({{"startup": startup, "runs": runs}}))
+"""
 
 
 def end_to_end(acts: np.ndarray, repeats: int, against: str | None) -> None:
-    """``intraoral epg --trajectories`` on ``acts`` as a user runs it, start-up subtracted once."""
+    """``intraoral epg --trajectories`` on ``acts`` as a user runs it (``cli.main``: reading the file,
+    deformation, collisions, EPG, writing the JSON), start-up subtracted once: each checkout runs in
+    a new process that first runs the command on a one-frame file and then times it on the minute
+    ``repeats`` times (median and best, wall and CPU); the checkouts alternate."""
+    import json
     import os
+    import subprocess
     import tempfile
 
     from synth.formats import write_trajectories
@@ -118,24 +127,32 @@ def end_to_end(acts: np.ndarray, repeats: int, against: str | None) -> None:
     roots = [("this checkout", Path(__file__).resolve().parents[1])]
     if against:
         roots.append((f"{against}", Path(against).resolve()))
+    load_before = os.getloadavg()[0]
+    runs: dict[str, list] = {name: [] for name, _ in roots}
+    startups: dict[str, list] = {name: [] for name, _ in roots}
     with tempfile.TemporaryDirectory() as folder:
         minute, one = Path(folder) / "minute.csv", Path(folder) / "one.csv"
         n = len(acts)
         write_trajectories(Trajectories(times_s=np.arange(n) / 100.0, values=acts), minute)
         write_trajectories(Trajectories(times_s=np.zeros(1), values=acts[:1]), one)
-        best = {name: {"minute": (np.inf, np.inf), "start": (np.inf, np.inf)} for name, _ in roots}
-        for _ in range(repeats):
-            for name, root in roots:  # alternating, so that both see the same load
-                for kind, source in (("start", one), ("minute", minute)):
-                    run = _timed_run(root, ["epg", "--trajectories", str(source), "-o", str(Path(folder) / "out.json"),
-                                            "-q"])
-                    best[name][kind] = tuple(min(a, b) for a, b in zip(best[name][kind], run))
-    print(f"intraoral epg --trajectories (a minute, {n} frames) -o out.json, end to end, start-up subtracted, "
-          f"best of {repeats}, load {os.getloadavg()[0]:.1f}:")
+        for _ in range(2):  # alternating, so that both see the same load
+            for name, root in roots:
+                env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+                done = subprocess.run([sys.executable, "-c", END_TO_END_SCRIPT.format(root=str(root)), str(one),
+                                       str(minute), str(Path(folder) / "out.json"), str(max(1, repeats))],
+                                      capture_output=True, text=True, env=env, check=True)
+                report = json.loads(done.stdout.strip().splitlines()[-1])
+                runs[name] += report["runs"]
+                startups[name].append(report["startup"])
+    print(f"intraoral epg --trajectories (a minute, {n} frames) -o out.json, end to end in the process after its "
+          f"start-up, {len(runs[roots[0][0]])} runs each, load {load_before:.1f} -> {os.getloadavg()[0]:.1f}:")
     for name, _ in roots:
-        (wall, cpu), (wall0, cpu0) = best[name]["minute"], best[name]["start"]
-        print(f"  {name:<28} {n / max(wall - wall0, 1e-9):9.0f} frames/s wall ({wall:.2f} s - start-up {wall0:.2f} s), "
-              f"{n / max(cpu - cpu0, 1e-9):9.0f} frames/s CPU ({cpu:.2f} s - {cpu0:.2f} s); target {TARGET_FRAMES_PER_S}")
+        wall = np.array([w for w, _ in runs[name]])
+        cpu = np.array([c for _, c in runs[name]])
+        print(f"  {name:<28} {n / np.median(wall):8.0f} frames/s wall (median {np.median(wall):.3f} s, best "
+              f"{n / wall.min():.0f}/s), {n / np.median(cpu):8.0f} frames/s CPU (median {np.median(cpu):.3f} s); "
+              f"start-up {min(startups[name]):.2f} s; target {TARGET_FRAMES_PER_S}: "
+              f"{'met' if n / np.median(wall) >= TARGET_FRAMES_PER_S else 'NOT met'}")
 
 
 if __name__ == "__main__":

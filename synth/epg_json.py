@@ -72,23 +72,24 @@ def frames_json(chunk: EpgChunk, rows=None, columns=None) -> bytes:
     numbers = {"time": _python_rounded(epg.times_s, 4), "cog": _python_rounded(epg.cog, 4),
                "lat": _python_rounded(epg.lat, 4)}
     names = list(chunk.parameters) if chunk.activations is not None else []
-    values = np.asarray(chunk.activations, float) if names else None
-    parameters = [_numpy_rounded(values[:, j], 4) for j in range(len(names))]
+    activations = np.asarray(chunk.activations, float) if names else None
+    parameters = [_numpy_rounded(activations[:, j], 4) for j in range(len(names))]
     tract = []
     if chunk.lip_gap_mm is not None:
         tract = [("lip_gap_mm", _numpy_rounded(chunk.lip_gap_mm, 3)),
                  ("port_area_cm2", _numpy_rounded(chunk.port_area_cm2, 4))]
-    if any(v is None for v in [*numbers.values(), *parameters, *(v for _, v in tract)]):
+    in_order = [numbers["time"], numbers["cog"], numbers["lat"], *parameters, *(v for _, v in tract)]
+    if any(v is None for v in in_order):
         return _json_fallback(chunk, rows, columns)
+    time_slot, cog_slot, lat_slot, *rest = _number_slots(in_order)
     # (literal text before the slot, the slot's bytes) in the order json.dumps writes a frame
-    slots = [('{"time": ', _number_bytes(*numbers["time"])),
-             (', "pattern": ', _pattern_bytes(pattern_grid(epg.contacts, rows, columns))),
-             (', "cog": ', _number_bytes(*numbers["cog"])), (', "lat": ', _number_bytes(*numbers["lat"]))]
-    for j, (name, value) in enumerate(zip(names, parameters)):
-        slots.append(((', "parameters": {' if j == 0 else ", ") + _key(name), _number_bytes(*value)))
+    slots = [('{"time": ', time_slot), (', "pattern": ', _pattern_bytes(pattern_grid(epg.contacts, rows, columns))),
+             (', "cog": ', cog_slot), (', "lat": ', lat_slot)]
+    for j, name in enumerate(names):
+        slots.append(((', "parameters": {' if j == 0 else ", ") + _key(name), rest[j]))
     closing = "}" if names else ""
-    for name, value in tract:
-        slots.append((closing + ", " + _key(name), _number_bytes(*value)))
+    for (name, _), slot in zip(tract, rest[len(names):]):
+        slots.append((closing + ", " + _key(name), slot))
         closing = ""
     pieces = []
     for text, slot in slots:
@@ -147,27 +148,40 @@ def _numpy_rounded(values, decimals: int):
     return k, np.signbit(k), np.zeros(v.shape, bool), decimals
 
 
+def _number_slots(numbers: list) -> list[np.ndarray]:
+    """:func:`_number_bytes` of each of ``numbers`` (``(scaled, negative, missing, decimals)``, one
+    value per frame), those with the same decimals made in one go; each [shape=(n, width)]."""
+    slots: list = [None] * len(numbers)
+    for decimals in sorted({number[3] for number in numbers}):
+        group = [k for k, number in enumerate(numbers) if number[3] == decimals]
+        stacked = [np.stack([numbers[k][part] for k in group], axis=1) for part in range(3)]
+        table = _number_bytes(*stacked, decimals)
+        for j, k in enumerate(group):
+            slots[k] = table[:, j]
+    return slots
+
+
 def _number_bytes(scaled: np.ndarray, negative: np.ndarray, missing: np.ndarray, decimals: int) -> np.ndarray:
-    """Shortest ``repr`` of ``scaled / 10**decimals`` per value [shape=(n, width)] uint8, zeros where
+    """Shortest ``repr`` of ``scaled / 10**decimals`` per value [shape=(..., width)] uint8, zeros where
     a digit is left out: sign, integer digits without leading zeros, ``.``, decimals without
     trailing zeros (at least one); ``null`` where ``missing``."""
     magnitude = np.abs(scaled).astype(np.int64)
     whole, fraction = np.divmod(magnitude, 10 ** decimals)
     int_digits = max(1, len(str(int(whole.max())))) if whole.size else 1
-    n = scaled.shape[0]
-    out = np.zeros((n, 1 + int_digits + 1 + decimals), dtype=np.uint8)
-    out[:, 0] = np.where(negative, ord("-"), 0)
+    out = np.zeros(scaled.shape + (1 + int_digits + 1 + decimals,), dtype=np.uint8)
+    out[..., 0] = np.where(negative, ord("-"), 0)
+    zero = np.uint8(ord("0"))
     for j in range(int_digits):
         power = 10 ** (int_digits - 1 - j)
-        digit = (whole // power) % 10
+        digit = ((whole // power) % 10).astype(np.uint8)
         shown = (whole >= power) | (j == int_digits - 1)
-        out[:, 1 + j] = np.where(shown, ord("0") + digit, 0)
-    out[:, 1 + int_digits] = ord(".")
+        out[..., 1 + j] = np.where(shown, digit + zero, 0)
+    out[..., 1 + int_digits] = ord(".")
     for j in range(decimals):
         power = 10 ** (decimals - 1 - j)
-        digit = (fraction // power) % 10
+        digit = ((fraction // power) % 10).astype(np.uint8)
         shown = (fraction % (10 * power) != 0) | (j == 0)  # trailing zeros are left out
-        out[:, 2 + int_digits + j] = np.where(shown, ord("0") + digit, 0)
+        out[..., 2 + int_digits + j] = np.where(shown, digit + zero, 0)
     if missing.any():
         out[missing] = 0
         out[missing, :4] = np.frombuffer(b"null", np.uint8)

@@ -9,6 +9,7 @@ resampler) keeps the last frame of the previous chunk itself.
 
 from __future__ import annotations
 
+import os
 from typing import Iterator
 
 import numpy as np
@@ -91,12 +92,18 @@ def epg_chunks(model, trajectories: Trajectories, *, collisions: str = "grid",
         yield virtual_epg_of_candidates(model, shapes.vertices, times[start:stop])
 
 
+JSON_CHUNK_FRAMES = 1000
+"""Frames per chunk of :func:`epg_json_chunks`: about 2 MB of its shapes, few enough NumPy calls."""
+
+
 def epg_json_chunks(model, trajectories: Trajectories, *, collisions: str = "grid",
-                    chunk_frames: int = CHUNK_FRAMES):
+                    chunk_frames: int = JSON_CHUNK_FRAMES, threads: int | None = None):
     """What the EPG JSON file gives, chunk by chunk (:class:`synth.epg_json.EpgChunk`): the EPG, the
     activations as applied, and with lips and velum the lip gap and port area
     (:func:`synth.anatomy.lip_gap_and_port_area`). Only the vertices the contact test reads and the
-    tongue's midline (on which a lowered velum rests) are deformed and corrected."""
+    tongue's midline (on which a lowered velum rests) are deformed and corrected. Up to ``threads``
+    chunks (default: one per CPU, at most 2) are made at once, in threads (NumPy's loops release
+    the GIL); they come out in order."""
     from synth.anatomy import has_tract, lip_gap_and_port_area, tongue_midline_vertices
     from synth.collision import resolve_collisions
     from synth.epg import candidate_vertices, virtual_epg_of_candidates
@@ -115,7 +122,8 @@ def epg_json_chunks(model, trajectories: Trajectories, *, collisions: str = "gri
     values = np.asarray(trajectories.values)
     times = np.asarray(trajectories.times_s, dtype=float)
     step = max(1, int(chunk_frames))
-    for start in range(0, values.shape[0], step):
+
+    def chunk_from(start: int) -> EpgChunk:
         stop = min(start + step, values.shape[0])
         planned = deform(view, values[start:stop], times[start:stop], parameters=trajectories.parameters, warn=False)
         shapes = resolve_collisions(view, planned, method=collisions)
@@ -124,7 +132,35 @@ def epg_json_chunks(model, trajectories: Trajectories, *, collisions: str = "gri
         if tract:
             top = 0.5 * (shapes.vertices[:, midline_at[0]] + shapes.vertices[:, midline_at[1]])
             chunk.lip_gap_mm, chunk.port_area_cm2 = lip_gap_and_port_area(model, shapes, (top[..., 0], top[..., 2]))
-        yield chunk
+        return chunk
+
+    if threads is None:
+        threads = min(2, os.cpu_count() or 1)
+    yield from in_order(chunk_from, range(0, values.shape[0], step), threads)
+
+
+def in_order(make, items, threads: int):
+    """``make(item)`` for each of ``items``, yielded in order, with up to ``threads`` of them made at
+    once in threads (a bounded window, so memory stays that of a few results). The first is made in
+    the calling thread, so that caches it fills are filled once."""
+    items = list(items)
+    if threads <= 1 or len(items) <= 1:
+        for item in items:
+            yield make(item)
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    yield make(items[0])
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        pending = deque(pool.submit(make, item) for item in items[1:1 + threads])
+        following = iter(items[1 + threads:])
+        while pending:
+            done = pending.popleft().result()
+            for item in following:
+                pending.append(pool.submit(make, item))
+                break
+            yield done
 
 
 def concatenate(chunks) -> tuple[Shapes, EpgFrames]:
