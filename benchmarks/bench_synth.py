@@ -15,6 +15,7 @@ whole text -> MP4 at least 2.5x faster than real time on a 2-core machine when i
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -34,13 +35,16 @@ def main() -> None:
     parser.add_argument("--memory", action="store_true", help="peak RSS of synth on 10 s and 10 min of speech")
     parser.add_argument("--long-copies", type=int, default=60,
                         help="copies of the text in --memory's long text (60: about 10 minutes)")
+    parser.add_argument("--voice", default=None, help="voice to time (default: the default voice of synth)")
     args = parser.parse_args()
 
     start = time.perf_counter()
     import synth.formant  # noqa: F401  (imports scipy.signal: a one-off start-up cost, not a stage)
+    import synth.articulatory  # noqa: F401
     import render.video  # noqa: F401
     import_s = time.perf_counter() - start
-    from synth.audio import formant_voice
+    from synth.audio import voice_function
+    from synth.pipeline import DEFAULT_VOICE
     from synth.collision import resolve_collisions
     from synth.epg import virtual_epg
     from synth.frontend import analyse
@@ -64,7 +68,8 @@ def main() -> None:
     planned = timed("deformation", deform, model, trajectories.values)
     shapes = timed("collision", resolve_collisions, model, planned)
     epg = timed("virtual EPG", virtual_epg, model, shapes)
-    audio = timed("formant voice", formant_voice, timeline, sample_rate=22050)
+    voice = args.voice or DEFAULT_VOICE
+    audio = timed(f"{voice} voice", voice_function(voice), timeline, sample_rate=22050)
     result = Result(trajectories=trajectories, shapes=shapes, epg=epg, model=model, timeline=timeline,
                     utterance=utterance, audio=audio, sample_rate=22050)
     with tempfile.TemporaryDirectory() as folder:
@@ -74,6 +79,7 @@ def main() -> None:
     speech_s = result.duration_s
     total = sum(t for _, t in stages)
     print(f"text: {len(TEXT)} characters, {speech_s:.2f} s of speech, {trajectories.n_frames} model frames, "
+          f"load {os.getloadavg()[0]:.1f}, "
           f"{int(round(speech_s * args.fps))} video frames at {args.size}, {args.fps:g} fps, "
           f"msaa {'off' if args.no_msaa else '4x'}")
     for name, seconds in stages:
