@@ -234,14 +234,19 @@ def register_timing(sub, parent) -> None:
     p.set_defaults(run=run_rules)
 
 
+def text_given(args) -> bool:
+    """Whether TEXT, ``-`` or ``--text-file`` was given (before any text is read)."""
+    return args.text is not None or getattr(args, "text_file", None) is not None
+
+
 def timeline_from_args(args):
     """The Timeline of the command's TEXT / --text-file / --timing / --rate
     (:func:`synth.pipeline.timeline_from_input`)."""
-    from synth.pipeline import timeline_from_input
+    from synth.pipeline import check_inputs, timeline_from_input
 
     timing = getattr(args, "timing", None)
-    if timing is not None and (args.text is not None or args.text_file is not None):
-        raise IntraoralError("give either TEXT or --timing FILE, not both")  # before reading any text file
+    check_inputs(text=text_given(args), timing=timing, rate=args.rate,  # before reading any text file
+                 accepts=("text", "timing") if hasattr(args, "timing") else ("text",))
     text = None if timing is not None else read_text_argument(args)
     return timeline_from_input(text, timing=timing, rate=args.rate, user_lexicons=args.lexicon, rules=rule_set(args),
                                phone_map=getattr(args, "phone_map", None),
@@ -311,11 +316,12 @@ def run_plot(args) -> int:
 
     check_writable(args.output)
     timeline = None
+    from synth.pipeline import check_inputs
+
+    # with --trajectories, --timing only labels the time axis
+    check_inputs(text=text_given(args), timing=None if args.trajectories else args.timing,
+                 trajectories=args.trajectories, rate=args.rate)
     if args.trajectories is not None:
-        if args.text is not None or args.text_file is not None:
-            raise IntraoralError("give either TEXT or --trajectories FILE, not both")
-        if args.rate != 1.0:  # it would silently do nothing
-            raise IntraoralError("--rate applies to TEXT; with --trajectories FILE the times are the file's own")
         from synth.formats import read_timeline, read_trajectories
 
         traj = read_trajectories(args.trajectories)
@@ -468,11 +474,11 @@ def run_epg(args) -> int:
         raise IntraoralError(f"{out}: unknown output type {out.suffix or '(none)'!r}: expected .json, .csv or .png")
     check_writable(out)
     rules = rule_set(args)
+    from synth.pipeline import check_inputs
+
+    check_inputs(text=text_given(args), trajectories=args.trajectories, rate=args.rate,
+                 accepts=("text", "trajectories"))
     text = read_text_argument(args)
-    if (text is None) == (args.trajectories is None):
-        raise IntraoralError("give either TEXT (or --text-file) or --trajectories FILE")
-    if args.trajectories is not None and args.rate != 1.0:  # it would silently do nothing
-        raise IntraoralError("--rate applies to TEXT; with --trajectories FILE the times are the file's own")
     model = load_model(args.model)
     if args.trajectories is not None:
         from synth.formats import read_trajectories
@@ -594,10 +600,23 @@ def run_fit_lca(args) -> int:
 
 
 def run_fit_epg(args) -> int:
-    from synth.tuning import run_tuning_command
+    import json
 
-    rule_set(args)  # bad rules fail before the search
-    return run_tuning_command(args)
+    from synth.atomic import check_writable, write_text_atomic
+    from synth.tuning import tune_epg
+
+    if args.output:
+        check_writable(args.output)
+    quiet = getattr(args, "quiet", False)
+    report = tune_epg([p.strip() for p in args.phones.split(",") if p.strip()], vowel=args.vowel,
+                      vowels=[v.strip() for v in args.vowels.split(",") if v.strip()] if args.vowels else None,
+                      reference=args.reference, model=args.model, rules=rule_set(args), rounds=args.rounds,
+                      quick=args.quick, keep_classes=not args.no_classes, seek=not args.no_seek, write=args.write,
+                      progress=None if quiet else (lambda line: print(line, file=sys.stderr)))
+    sys.stdout.write(report.text)
+    if args.output:
+        write_text_atomic(args.output, json.dumps(report.data, ensure_ascii=False, indent=1) + "\n")
+    return 0
 
 
 def run_fit_formants(args) -> int:
@@ -654,19 +673,14 @@ def audio_for_arguments(args):
     import math
 
     from synth.audio import DEFAULT_SAMPLE_RATE, voice_function
+    from synth.pipeline import check_inputs
 
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        raise IntraoralError(f"--rate must be a positive number, got {args.rate}")
+    check_inputs(text=text_given(args), timing=args.timing, rate=args.rate, voice=args.voice,
+                 accepts=("text", "timing"))
     if args.sample_rate is not None and not 8000 <= args.sample_rate <= 96000:
         raise IntraoralError(f"--sample-rate {args.sample_rate}: expected a rate between 8000 and 96000 Hz")
-    if args.timing is not None and (args.text is not None or args.text_file is not None):
-        raise IntraoralError("give either TEXT/--text-file or --timing, not both")
     if args.voice == "espeak":
-        if args.timing is not None:
-            raise IntraoralError("--timing works with the built-in voices only (espeak makes its own timing)")
         text = read_text_argument(args)
-        if text is None:
-            raise IntraoralError("no text given: pass TEXT, '-' for standard input or --text-file FILE")
         from synth.espeak_voice import espeak_voice, espeak_words_per_minute
         from synth.frontend import analyse
 
@@ -728,12 +742,11 @@ def tract_analysis_from_args(args):
     --trajectories."""
     from synth.articulatory import analyse_tract
 
+    from synth.pipeline import check_inputs
+
     rule_set(args)  # a bad --rules DIR fails before any work
-    if args.trajectories is not None:
-        if args.text is not None or args.text_file is not None or args.timing is not None:
-            raise IntraoralError("give either TEXT, --timing FILE or --trajectories FILE, not several")
-        if args.rate != 1.0:  # it would silently do nothing
-            raise IntraoralError("--rate applies to TEXT; with --trajectories FILE the times are the file's own")
+    kind = check_inputs(text=text_given(args), timing=args.timing, trajectories=args.trajectories, rate=args.rate)
+    if kind == "trajectories":
         from synth.formats import read_trajectories
 
         traj = read_trajectories(args.trajectories)
@@ -838,12 +851,10 @@ def run_still(args) -> int:
     background = None if args.background is None else parse_background(args.background)
     layout = check_layout(args.layout, view)
     create_context().release()  # a missing EGL is reported before any synthesis work
+    kind = pipeline.check_inputs(text=text_given(args), trajectories=args.trajectories, rate=args.rate,
+                                 accepts=("text", "trajectories"))
     text = read_text_argument(args)
-    if args.trajectories is not None:
-        if text is not None:
-            raise IntraoralError("give either TEXT or --trajectories FILE, not both")
-        if args.rate != 1.0:
-            raise IntraoralError("--rate applies to text; a trajectory file has its own timing")
+    if kind == "trajectories":
         from synth.formats import read_trajectories
 
         from synth.limits import check_shape_frames
@@ -851,11 +862,7 @@ def run_still(args) -> int:
         trajectories = read_trajectories(args.trajectories)
         check_shape_frames(trajectories.n_frames / pipeline.FRAME_RATE_HZ, args.trajectories)  # a still holds them all
         result = pipeline.result_from_trajectories(trajectories, model=args.model)
-    elif text is None:
-        raise IntraoralError("no input: pass TEXT, '-', --text-file FILE or --trajectories FILE")
     else:  # the same timeline as `synth` makes for this text; no audio is needed for a picture
-        if not args.rate > 0:
-            raise IntraoralError(f"--rate must be a positive number, got {args.rate:g}")
         rules = rule_set(args)
         timeline = pipeline.timeline_from_input(text, rate=args.rate, user_lexicons=args.lexicon, rules=rules)
         result = pipeline.result_from_timeline(timeline, model=args.model, rules=rules)
@@ -950,21 +957,14 @@ def check_video_output(path, **options) -> None:
 def run_synth(args) -> int:
     from synth import pipeline
 
-    text = read_text_argument(args)
     rules = rule_set(args)
     check_video_arguments(args)
-    if args.timing is not None:
-        if text is not None:
-            raise IntraoralError("give either TEXT or --timing (with --audio), not both")
-        if args.voice != "articulatory" or args.rate != 1.0:  # options that would silently do nothing
-            raise IntraoralError("--voice and --rate apply to TEXT; with --timing FILE the times (and --audio) "
-                                 "are the file's own")
+    kind = pipeline.check_inputs(text=text_given(args), timing=args.timing, audio=args.audio, rate=args.rate,
+                                 voice=args.voice, file_voices=("articulatory",), accepts=("text", "timing"))
+    text = read_text_argument(args)
+    if kind == "timing":
         result = pipeline.result_from_files(args.timing, args.audio, model=args.model, phone_map=args.phone_map,
                                             strict_phones=args.strict_phones, audio_in_file=True, rules=rules)
-    elif args.audio is not None:
-        raise IntraoralError("--audio needs --timing FILE (the phone timing of that audio)")
-    elif text is None:
-        raise IntraoralError("no input: pass TEXT, '-', --text-file FILE, or --timing FILE --audio FILE")
     else:
         result = pipeline.synthesise(text, user_lexicons=args.lexicon, rate=args.rate, voice=args.voice,
                                      model=args.model, audio_in_file=True, rules=rules)

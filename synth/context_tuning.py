@@ -390,61 +390,55 @@ def context_report(results: list[ContextTuning]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_context_tuning(args, phones: list[str], natural: dict, model) -> int:
+def tune_over_battery(phones: list[str], natural: dict, model, *, vowels=None, rules=None, rounds: int = 1,
+                      quick: bool = False, write: bool = False, progress=None):
     """``intraoral fit epg`` over all contexts: tune each phone in turn (the next one sees the
-    previous one's written targets when ``--write``), print the report."""
-    import json
-    import sys
-
-    from synth.tuning import CONTACT_THRESHOLD
+    previous one's written targets when ``write``); returns the :class:`synth.tuning.TuningReport`.
+    ``natural`` {phone: reference probabilities [shape=(62,)]}; ``vowels``: only the /VCV/ contexts
+    of these long vowels; ``rules`` a RuleSet (``None``: shipped), whose ``targets.rules`` ``write``
+    rewrites; ``progress(line)`` hears what is being tuned."""
+    from synth.tuning import CONTACT_THRESHOLD, TuningReport
 
     from synth.contacts import LONG_VOWELS, context_battery
 
-    levels = CONTEXT_LEVELS[:2] if getattr(args, "quick", False) else CONTEXT_LEVELS
+    levels = CONTEXT_LEVELS[:2] if quick else CONTEXT_LEVELS
     contexts = None
-    if getattr(args, "vowels", None):
+    if vowels:
         from synth.phoneset import is_phone
 
-        vowels = [v.strip() for v in args.vowels.split(",") if v.strip()]
         for v in vowels:
             if not is_phone(v) or v not in LONG_VOWELS:
                 raise IntraoralError(f"--vowels: {v!r} is not one of the long vowels {' '.join(LONG_VOWELS)}")
-        contexts = context_battery(vowels=vowels, asymmetric=(), words=(), anchor=None)
+        contexts = context_battery(vowels=list(vowels), asymmetric=(), words=(), anchor=None)
     from rules.loader import load_target_rules, rewrite_targets
     from rules.ruleset import resolve
 
-    rule_set = resolve(getattr(args, "rule_set", None))     # the RuleSet of --rules DIR (None: shipped)
+    rule_set = resolve(rules)
     target_path = rule_set.paths["targets.rules"]
-    quiet = getattr(args, "quiet", False)
     results = []
     for phone in phones:
-        if not quiet:
-            print(f"tuning /{phone}/ over all contexts ...", file=sys.stderr)
+        if progress is not None:
+            progress(f"tuning /{phone}/ over all contexts ...")
         reference = natural.get(phone)
         from synth.ema import parameter_ranges
 
-        targets = load_target_rules(target_path) if args.write else rule_set.targets
+        targets = load_target_rules(target_path) if write else rule_set.targets
         problem = build_problem(phone, contexts=contexts, targets=targets, rule_set=rule_set,
                                 ranges=parameter_ranges(model))
-        result = tune_over_contexts(phone, model=model, levels=levels, rounds=max(1, args.rounds), problem=problem,
+        result = tune_over_contexts(phone, model=model, levels=levels, rounds=max(1, rounds), problem=problem,
                                     natural=None if reference is None else reference >= CONTACT_THRESHOLD,
-                                    progress=None if quiet else (lambda text: print(text, file=sys.stderr)))
+                                    progress=progress)
         results.append(result)
-        if args.write:
+        if write:
             rewrite_targets(target_path, {phone: {name: (float(a), None if b is None else float(b))
                                                   for name, (a, b) in result.tuned.items()}})
     text = context_report(results)
-    if args.write:
+    if write:
         text += f"\nwrote the tuned targets of {', '.join(phones)} to {target_path}\n"
-    sys.stdout.write(text)
-    if args.output:
-        from synth.atomic import write_text_atomic
-
-        data = {"parameters": list(PARAMETERS), "phones": [
-            {"phone": r.phone, "start": {k: list(v) for k, v in r.start.items()},
-             "tuned": {k: list(v) for k, v in r.tuned.items()},
-             "before": dict(zip(("failing_frames", "violations", "mean_error"), r.before)),
-             "after": dict(zip(("failing_frames", "violations", "mean_error"), r.after)),
-             "evaluations": r.evaluations} for r in results]}
-        write_text_atomic(args.output, json.dumps(data, ensure_ascii=False, indent=1) + "\n")
-    return 0
+    data = {"parameters": list(PARAMETERS), "phones": [
+        {"phone": r.phone, "start": {k: list(v) for k, v in r.start.items()},
+         "tuned": {k: list(v) for k, v in r.tuned.items()},
+         "before": dict(zip(("failing_frames", "violations", "mean_error"), r.before)),
+         "after": dict(zip(("failing_frames", "violations", "mean_error"), r.after)),
+         "evaluations": r.evaluations} for r in results]}
+    return TuningReport(text, data)

@@ -176,6 +176,53 @@ def synthesise(text: str, *, user_lexicons: Sequence[str | os.PathLike] = (), ra
     return result
 
 
+INPUTS = ("text", "timing", "trajectories")
+"""What a command can be given: text (TEXT, ``-`` or ``--text-file``), a phone timing file, a
+trajectory file."""
+_INPUT_NAMES = {"text": "TEXT", "timing": "--timing FILE", "trajectories": "--trajectories FILE"}
+
+
+def check_inputs(*, text: bool, timing=None, trajectories=None, audio=None, rate: float = 1.0,
+                 voice: str | None = None, file_voices: Sequence[str] = ("articulatory", "formant"),
+                 accepts: Sequence[str] = INPUTS) -> str:
+    """Which input one command got (``"text"``, ``"timing"`` or ``"trajectories"``), after checking
+    the combination: the one check of TEXT / --timing / --trajectories / --audio / --rate / --voice
+    for every command.
+
+    ``text``: whether TEXT, ``-`` or ``--text-file`` was given (decided before any text is read);
+    ``timing``, ``trajectories``, ``audio``: the files given (``None``: not given); ``accepts``: the
+    inputs the command takes. Raises :class:`IntraoralError` for several inputs or none, ``audio``
+    without ``timing``, a ``rate`` outside 0.2..5 or other than 1 with a file (its times are its own),
+    or with a timing file a ``voice`` not in ``file_voices`` (espeak makes its own timing).
+    """
+    from synth.timing import check_rate
+
+    check_rate(rate)
+    given = [kind for kind, present in (("text", text), ("timing", timing is not None),
+                                        ("trajectories", trajectories is not None)) if present]
+    if len(given) > 1:
+        if len(given) == 2:
+            raise IntraoralError(f"give either {_INPUT_NAMES[given[0]]} or {_INPUT_NAMES[given[1]]}, not both")
+        raise IntraoralError("give either TEXT, --timing FILE or --trajectories FILE, not several")
+    if audio is not None and timing is None:
+        raise IntraoralError("--audio needs --timing FILE (the phone timing of that audio)")
+    if not given:
+        names = ["TEXT, '-'", "--text-file FILE"] + [_INPUT_NAMES[k] for k in accepts if k != "text"]
+        raise IntraoralError(f"no input: pass {', '.join(names[:-1])} or {names[-1]}")
+    kind = given[0]
+    if kind not in accepts:
+        raise IntraoralError(f"{_INPUT_NAMES[kind]}: this command takes {' or '.join(_INPUT_NAMES[k] for k in accepts)}")
+    if kind == "timing" and voice is not None and voice not in file_voices:
+        if voice == "espeak":
+            raise IntraoralError("--voice espeak applies to TEXT: espeak-ng makes its own timing, so --timing "
+                                 "works with the built-in voices only")
+        raise IntraoralError(f"--voice {voice} applies to TEXT; with --timing FILE the voice is "
+                             f"{' or '.join(file_voices)}")
+    if kind != "text" and rate != 1.0:  # it would silently do nothing
+        raise IntraoralError(f"--rate applies to TEXT; with {_INPUT_NAMES[kind]} the times are the file's own")
+    return kind
+
+
 def timeline_from_input(text: str | None = None, *, timing: str | os.PathLike | None = None, rate: float = 1.0,
                         user_lexicons: Sequence[str | os.PathLike] = (), rules=None,
                         phone_map: str | os.PathLike | None = None, strict_phones: bool = False) -> Timeline:
@@ -187,19 +234,10 @@ def timeline_from_input(text: str | None = None, *, timing: str | os.PathLike | 
     ``phone_map`` and ``strict_phones`` as for :func:`synth.formats.read_timeline`. Raises
     :class:`IntraoralError` for both inputs or none, a rate that would do nothing, or bad input.
     """
-    from synth.timing import check_rate
-
-    check_rate(rate)
-    if timing is not None:
-        if text is not None:
-            raise IntraoralError("give either TEXT or --timing FILE, not both")
-        if rate != 1.0:  # it would silently do nothing
-            raise IntraoralError("--rate applies to TEXT; with --timing FILE the times are the file's own")
+    if check_inputs(text=text is not None, timing=timing, rate=rate, accepts=("text", "timing")) == "timing":
         from synth.formats import read_timeline
 
         return read_timeline(timing, phone_map=phone_map, strict_phones=strict_phones, rules=rules)
-    if text is None:
-        raise IntraoralError("no input: pass TEXT, --text-file FILE or --timing FILE")
     from rules.ruleset import resolve
     from synth.frontend import analyse
     from synth.limits import check_utterance_duration

@@ -16,9 +16,10 @@ import math
 import re
 from dataclasses import dataclass
 
-from rules.loader import PHRASE_BOUNDARY, WORD_BOUNDARY, DurationRules, Slot, phone_features
+from rules.loader import DurationRules
 from synth.errors import IntraoralError
-from synth.phoneset import PAUSE, is_vowel
+from synth.slots import utterance_slots
+from synth.phoneset import PAUSE
 from synth.types import Timeline, TimedPhone, TimedSyllable, TimedWord, Utterance
 
 RATE_RANGE = (0.2, 5.0)
@@ -54,56 +55,6 @@ def check_rate(rate: float) -> float:
     if not (low <= value <= high) or math.isnan(value):
         raise IntraoralError(f"rate {rate}: expected a speaking rate between {low:g} and {high:g}")
     return value
-
-
-def utterance_slots(utterance: Utterance) -> tuple[list, list[tuple[int, int, int]]]:
-    """The rule-matching stream of an utterance and, per phone slot, (stream index, word, syllable).
-
-    The stream holds one :class:`~rules.loader.Slot` per phone with ``|`` between words and ``||``
-    between phrases and at both ends; syllable indices are global over the utterance.
-    """
-    phrases = utterance.phrases or ([(0, len(utterance.words))] if utterance.words else [])
-    stream: list = [PHRASE_BOUNDARY]
-    where: list[tuple[int, int, int]] = []
-    syllable_base = []
-    count = 0
-    for word in utterance.words:
-        syllable_base.append(count)
-        count += len(word.syllables)
-    for p_index, (first, end) in enumerate(phrases):
-        if p_index:
-            stream.append(PHRASE_BOUNDARY)
-        for w in range(first, end):
-            word = utterance.words[w]
-            if w > first:
-                stream.append(WORD_BOUNDARY)
-            word_phones = word.phones
-            position_in_word = 0
-            for s_index, syllable in enumerate(word.syllables):
-                nucleus = next((k for k, ph in enumerate(syllable.phones) if is_vowel(ph)), None)
-                for k, ph in enumerate(syllable.phones):
-                    feats = phone_features(ph)
-                    if nucleus is None or k < nucleus:
-                        place = "onset"
-                    elif k == nucleus:
-                        place = "nucleus"
-                    else:
-                        place = "coda"
-                    cluster = False
-                    if "consonant" in feats:
-                        for j in (position_in_word - 1, position_in_word + 1):
-                            if 0 <= j < len(word_phones) and not is_vowel(word_phones[j]):
-                                cluster = True
-                    slot = Slot(ph, feats, stress=syllable.stress, accent=word.accent, in_syllable=place,
-                                syllable_in_word=(s_index, len(word.syllables)),
-                                phrase_position=(w == first and s_index == 0,
-                                                 w == end - 1 and s_index == len(word.syllables) - 1),
-                                cluster=cluster)
-                    where.append((len(stream), w, syllable_base[w] + s_index))
-                    stream.append(slot)
-                    position_in_word += 1
-    stream.append(PHRASE_BOUNDARY)
-    return stream, where
 
 
 def _pause_kind(utterance: Utterance, last_word: int, next_word: int) -> str:

@@ -27,9 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from rules.articulators import ArticulatorTable, load_articulator_table
-from rules.loader import PHRASE_BOUNDARY, WORD_BOUNDARY, LagRules, Slot, TargetRules, phone_features
+from rules.loader import PHRASE_BOUNDARY, LagRules, Slot, TargetRules, phone_features
 from synth.errors import IntraoralError
 from synth.phoneset import PAUSE
+from synth.slots import timeline_slots  # noqa: F401  (the one stream builder; imported from here too)
 from synth.types import FRAME_RATE_HZ, Timeline, Trajectories
 _MIN_PIECE_S = 1e-4
 """Knots closer than this (after lags) are pushed apart so no piece has zero length."""
@@ -86,74 +87,6 @@ def half_cosine(times_s: np.ndarray, knot_times: np.ndarray, knot_values: np.nda
     u = np.clip((times_s - t0) / np.where(span > 0, span, 1.0), 0.0, 1.0)
     v0 = knot_values[idx]
     return v0 + (knot_values[idx + 1] - v0) * (0.5 - 0.5 * np.cos(np.pi * u))
-
-
-def timeline_slots(timeline: Timeline) -> tuple[list, list[int]]:
-    """The rule-matching stream of a timeline and the stream index of each timeline phone.
-
-    Pauses stay in the stream as ``_`` slots (they also act as phrase boundaries); ``|`` separates
-    words; ``||`` marks both ends.
-    """
-    phones = timeline.phones
-    syllables = timeline.syllables
-    n_syl = len(syllables)
-    # syllable index within its word
-    syllable_rank: dict[int, tuple[int, int]] = {}
-    by_word: dict[int, list[int]] = {}
-    for k, s in enumerate(syllables):
-        by_word.setdefault(s.word, []).append(k)
-    for members in by_word.values():
-        for rank, k in enumerate(members):
-            syllable_rank[k] = (rank, len(members))
-    # phones of each syllable (for onset/nucleus/coda) and phrase edges (runs between pauses)
-    syllable_phones: dict[int, list[int]] = {}
-    for i, p in enumerate(phones):
-        if p.syllable is not None:
-            syllable_phones.setdefault(p.syllable, []).append(i)
-    place: dict[int, str] = {}
-    for members in syllable_phones.values():
-        nucleus = next((i for i in members if "vowel" in phone_features(phones[i].phone)), None)
-        for i in members:
-            place[i] = "onset" if nucleus is None or i < nucleus else ("nucleus" if i == nucleus else "coda")
-    phrase_first_syl: set = set()
-    phrase_last_syl: set = set()
-    run: list[int] = []
-    for i, p in enumerate(phones + [None]):
-        if p is None or p.phone == PAUSE:
-            syls = [phones[j].syllable for j in run if phones[j].syllable is not None]
-            if syls:
-                phrase_first_syl.add(syls[0])
-                phrase_last_syl.add(syls[-1])
-            run = []
-        else:
-            run.append(i)
-    stream: list = [PHRASE_BOUNDARY]
-    where: list[int] = []
-    previous = None
-    for i, p in enumerate(phones):
-        if p.phone == PAUSE:
-            slot = Slot(PAUSE, phone_features(PAUSE))
-        else:
-            if previous is not None and previous.phone != PAUSE and previous.word != p.word:
-                stream.append(WORD_BOUNDARY)
-            s = p.syllable
-            syl = syllables[s] if s is not None and 0 <= s < n_syl else None
-            word = timeline.words[p.word] if p.word is not None and 0 <= p.word < len(timeline.words) else None
-            feats = phone_features(p.phone)
-            cluster = False
-            if "consonant" in feats:
-                for j in (i - 1, i + 1):
-                    if 0 <= j < len(phones) and phones[j].phone != PAUSE and phones[j].word == p.word \
-                            and "consonant" in phone_features(phones[j].phone):
-                        cluster = True
-            slot = Slot(p.phone, feats, stress=syl.stress if syl else None, accent=word.accent if word else None,
-                        in_syllable=place.get(i), syllable_in_word=syllable_rank.get(s) if s is not None else None,
-                        phrase_position=(s in phrase_first_syl, s in phrase_last_syl), cluster=cluster)
-        where.append(len(stream))
-        stream.append(slot)
-        previous = p
-    stream.append(PHRASE_BOUNDARY)
-    return stream, where
 
 
 def piece_table(timeline: Timeline, *, targets: TargetRules | None = None,

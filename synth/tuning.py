@@ -17,12 +17,10 @@ decides among the rest.
 
 from __future__ import annotations
 
-import json
 import os
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -623,29 +621,47 @@ def reachable_midpoints(phones: list[str], vowel: str = "a", rules=None) -> tupl
     return np.maximum(low, -TRACK_LIMIT), np.minimum(high, TRACK_LIMIT)
 
 
-def run_tuning_command(args) -> int:
-    """``intraoral fit epg``: tune, print the before/after table, optionally write the rule file."""
+@dataclass
+class TuningReport:
+    """What ``intraoral fit epg`` found: ``text`` the before/after table and notes (as the command
+    prints them), ``data`` the same as JSON data (``-o FILE.json``)."""
+
+    text: str
+    data: dict
+
+
+def tune_epg(phones: Sequence[str], *, vowel: str | None = None, vowels: Sequence[str] | None = None,
+             reference: str | os.PathLike | None = None, model=None, rules=None, rounds: int = 1,
+             quick: bool = False, keep_classes: bool = True, seek: bool = True, write: bool = False,
+             progress: Callable[[str], None] | None = None) -> TuningReport:
+    """Tune the targets of the consonants ``phones`` against natural EPG patterns (``reference``,
+    default :data:`DEFAULT_REFERENCE`) on ``model`` (a model or its file; default the shipped one).
+
+    With ``vowel`` at the midpoint of the one /VCV/ unit (the paper's search; ``keep_classes`` and
+    ``seek`` as described in the module docstring), else over every context of the contact-class
+    battery (``vowels``: only the /VCV/ contexts of these long vowels; :mod:`synth.context_tuning`).
+    ``rules`` (a RuleSet; ``None``: shipped) gives the trajectories; ``write`` rewrites its
+    ``targets.rules``. ``progress(line)`` hears what is being tuned. Raises IntraoralError for bad input.
+    """
     from synth.ema import parameter_ranges
+    from synth.model import load_model
     from synth.phoneset import is_phone
 
-    if args.rounds < 1:
-        raise IntraoralError(f"--rounds {args.rounds}: expected at least 1")
-    if args.output:
-        from synth.atomic import check_writable
-
-        check_writable(args.output)
-    phones = [p.strip() for p in args.phones.split(",") if p.strip()]
+    if rounds < 1:
+        raise IntraoralError(f"--rounds {rounds}: expected at least 1")
+    phones = list(phones)
     if not phones:
         raise IntraoralError("--phones: expected a comma-separated list of consonants, e.g. t,d,n,s,l,k")
     for p in phones:
         if not is_phone(p):
             raise IntraoralError(f"--phones: unknown phone {p!r}")
-    if args.vowel is not None and not is_phone(args.vowel):
-        raise IntraoralError(f"--vowel: unknown phone {args.vowel!r}")
-    reference_path = Path(args.reference) if args.reference else DEFAULT_REFERENCE
-    from synth.model import load_model
-
-    model = load_model(args.model) if args.model else load_model()
+    if vowel is not None and not is_phone(vowel):
+        raise IntraoralError(f"--vowel: unknown phone {vowel!r}")
+    if vowel is None and not (keep_classes and seek):
+        raise IntraoralError("--no-classes and --no-seek belong to the one-/VCV/ search: give --vowel V")
+    reference_path = Path(reference) if reference else DEFAULT_REFERENCE
+    if model is None or isinstance(model, (str, os.PathLike)):
+        model = load_model(model) if model is not None else load_model()
     layout = ElectrodeLayout.of_model(model)
     natural = read_reference(reference_path, layout)
     absent = [p for p in phones if p not in natural and not has_contact_class(p)]
@@ -655,29 +671,27 @@ def run_tuning_command(args) -> int:
     class_only = [p for p in phones if p not in natural]
     for p in class_only:    # no natural pattern: keep the class with as little contact as possible
         natural[p] = np.zeros(N_ELECTRODES)
-    if args.vowel is None:      # issue 13: the targets over every context of the class battery
-        from synth.context_tuning import run_context_tuning
+    if vowel is None:      # issue 13: the targets over every context of the class battery
+        from synth.context_tuning import tune_over_battery
 
-        if args.no_classes or args.no_seek:
-            raise IntraoralError("--no-classes and --no-seek belong to the one-/VCV/ search: give --vowel V")
-        return run_context_tuning(args, phones, {p: v for p, v in natural.items() if p not in class_only}, model)
-    quiet = getattr(args, "quiet", False)
-    rules = getattr(args, "rule_set", None)  # the RuleSet of --rules DIR (None: shipped)
+        return tune_over_battery(phones, {p: v for p, v in natural.items() if p not in class_only}, model,
+                                 vowels=vowels, rules=rules, rounds=rounds, quick=quick, write=write,
+                                 progress=progress)
     evaluate = model_evaluator(model)
     ranges = parameter_ranges(model)
-    starts = vcv_midpoints(phones, args.vowel, rules)
-    reach_low, reach_high = reachable_midpoints(phones, args.vowel, rules)
-    levels = ((3, 0.4), (3, 0.2), (3, 0.1), (3, 0.05)) if getattr(args, "quick", False) else SEARCH_LEVELS
+    starts = vcv_midpoints(phones, vowel, rules)
+    reach_low, reach_high = reachable_midpoints(phones, vowel, rules)
+    levels = ((3, 0.4), (3, 0.2), (3, 0.1), (3, 0.05)) if quick else SEARCH_LEVELS
     results = []
     for i, (phone, start) in enumerate(zip(phones, starts)):
-        if not quiet:
-            print(f"tuning /{phone}/ in /{args.vowel}{phone}{args.vowel}/ ...", file=sys.stderr)
+        if progress is not None:
+            progress(f"tuning /{phone}/ in /{vowel}{phone}{vowel}/ ...")
         bounds = (np.maximum(ranges[0], reach_low[i]), np.minimum(ranges[1], reach_high[i]))
         results.append(tune_in_rounds(phone, start, natural[phone] >= CONTACT_THRESHOLD, evaluate, layout,
-                                      rounds=args.rounds, ranges=bounds, levels=levels,
-                                      keep_class=not args.no_classes, seek=not args.no_seek))
+                                      rounds=rounds, ranges=bounds, levels=levels,
+                                      keep_class=keep_classes, seek=seek))
     note = ""
-    if args.write:
+    if write:
         from rules.loader import rewrite_targets
         from rules.ruleset import resolve
 
@@ -688,7 +702,7 @@ def run_tuning_command(args) -> int:
                      f"{', '.join(class_only)}\n")
         results_written = [r for r in results if r.phone not in class_only]
         if results_written:
-            changes, achieved = targets_for_midpoints({r.phone: r.tuned for r in results_written}, args.vowel,
+            changes, achieved = targets_for_midpoints({r.phone: r.tuned for r in results_written}, vowel,
                                                       rules=rules)
             rewrite_targets(target_path, changes)
             gaps = ""
@@ -699,12 +713,6 @@ def run_tuning_command(args) -> int:
                                          natural[r.phone] >= CONTACT_THRESHOLD, layout)
                 gaps += f"  {r.phone}: max |midpoint - searched optimum| = {gap:.4f}\n"
             note = (f"\nwrote the tuned targets of {', '.join(r.phone for r in results_written)} to "
-                    f"{target_path}; 'after' and 'tuned' are the /{args.vowel}C{args.vowel}/ "
+                    f"{target_path}; 'after' and 'tuned' are the /{vowel}C{vowel}/ "
                     f"midpoints of the rewritten rules\n" + gaps + note)
-    text = report_table(results) + note
-    sys.stdout.write(text)
-    if args.output:
-        from synth.atomic import write_text_atomic
-
-        write_text_atomic(args.output, json.dumps(report_json(results), ensure_ascii=False, indent=1) + "\n")
-    return 0
+    return TuningReport(report_table(results) + note, report_json(results))

@@ -98,7 +98,7 @@ def test_espeak_voice_writes_its_own_audio(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["hej", "-o", "{tmp}/out.mp3"], "must end in .wav or .flac"),
     (["hej", "-o", "{tmp}/missing/out.wav"], "does not exist"),
-    (["hej", "--rate", "0", "-o", "{tmp}/out.wav"], "--rate must be a positive number"),
+    (["hej", "--rate", "0", "-o", "{tmp}/out.wav"], "rate 0.0: expected a speaking rate between 0.2 and 5"),
     (["hej", "--sample-rate", "100", "-o", "{tmp}/out.wav"], "--sample-rate 100"),
     (["--timing", "{tmp}/nope.json", "-o", "{tmp}/out.wav"], "nope.json"),
     (["--timing", "{tmp}/bad.json", "-o", "{tmp}/out.wav"], "bad.json"),
