@@ -120,9 +120,9 @@ class YuvFrames:
             luma >>= 8
             luma += 16
             self.y[r0:r1, c0:c1] = luma
-            pairs = part[0::2].astype(np.int32)
+            pairs = part[0::2].astype(np.uint16)
             pairs += part[1::2]
-            quad = pairs[:, 0::2] + pairs[:, 1::2]  # the four pixels of each chroma sample
+            quad = (pairs[:, 0::2] + pairs[:, 1::2]).astype(np.int32)  # the four pixels of each chroma sample
             red, green, blue = quad[..., 0], quad[..., 1], quad[..., 2]
             self.u[r0 // 2:r1 // 2, c0 // 2:c1 // 2] = ((-38 * red - 74 * green + 112 * blue + 512) >> 10) + 128
             self.v[r0 // 2:r1 // 2, c0 // 2:c1 // 2] = ((112 * red - 94 * green - 18 * blue + 512) >> 10) + 128
