@@ -6,10 +6,11 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: demo test venv clean
 
+# --no-compile: Python compiles what the tests import when they import it, not every module of
+# every dependency up front (the venv's own pip is recent enough for an editable install)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test,cluster]'
+	$(BIN)/pip install --quiet --no-compile -e '.[test,cluster]'
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -17,8 +18,10 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/intraoral demo
 
+# the suite on every core (pytest-xdist): the tests are shared out, and a worker that runs out takes over
+# part of a busy one's share
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 clean:
 	rm -rf $(VENV) build *.egg-info

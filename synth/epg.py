@@ -75,7 +75,7 @@ def electrode_candidates(model, samples: int | None = None) -> np.ndarray:
         shapes = resolve_collisions(model, deform(model, acts[start:start + 100],
                                                   parameters=model.tongue_parameters))
         v = shapes.vertices[:, upper]
-        d2 = ((v[:, None, :, :] - electrodes[None, :, None, :]) ** 2).sum(-1)  # (n, 62, U)
+        d2 = _squared_distances(v, electrodes)  # (n, 62, U)
         best = np.argmin(d2, axis=2)
         near = upper[best]
         nv = shapes.vertices[np.arange(len(near))[:, None], near]
@@ -102,6 +102,18 @@ def electrode_candidates(model, samples: int | None = None) -> np.ndarray:
     cand = np.array([x + [x[-1]] * (k - len(x)) for x in lists], dtype=np.intp)
     cache["candidates"] = cand
     return cand
+
+
+def _squared_distances(points: np.ndarray, electrodes: np.ndarray) -> np.ndarray:
+    """[shape=(n, 62, U)] mm² from ``points`` [shape=(n, U, 3)] to ``electrodes`` [shape=(62, 3)]:
+    one coordinate at a time, the same sums as over a last axis of three (bit for bit) without its
+    slow strided reduction."""
+    total = None
+    for k in range(3):
+        d = points[:, None, :, k] - electrodes[None, :, None, k]
+        d *= d
+        total = d if total is None else np.add(total, d, out=total)
+    return total
 
 
 def _candidate_pairs(model, cand) -> dict:

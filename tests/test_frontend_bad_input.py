@@ -157,19 +157,17 @@ def test_one_megabyte_text_in_linear_time(tmp_path):
     assert result.returncode == 0, result.stderr
     n_words_cli = sum(len(line.split()) for line in out.read_text(encoding="utf-8").splitlines())
 
-    u = analyse(large)  # warms the espeak-ng cache: the timings below compare like with like
-    assert len(u.words) == n_words_cli > 150_000
-    del u
-
     def best_time(text, repeats):  # the least disturbed of a few runs (other processes share the CPU)
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            analyse(text)
+            words = len(analyse(text).words)
             times.append(time.perf_counter() - t0)
-        return min(times)
+        return min(times), words
 
-    t_small = best_time(small, 3)
-    t_large = best_time(large, 2)
+    # the first large run warms the espeak-ng cache, so the best of two is a warm one like the small runs
+    t_large, n_words = best_time(large, 2)
+    assert n_words == n_words_cli > 150_000
+    t_small, _ = best_time(small, 3)
     assert t_large < 60
     assert t_large / t_small < 10, (t_small, t_large)  # 4x the text: linear ~4, quadratic ~16

@@ -324,16 +324,18 @@ def test_sigterm_and_sighup_during_encoding_leave_nothing(tmp_path, signame):
         d.mkdir()
     write_trajectories(Trajectories(times_s=np.arange(n) / 100.0, values=values), source / "long.csv")
     env = dict(os.environ, PYTHONPATH=str(REPO), TMPDIR=str(private_tmp), INTRAORAL_TEST_PAUSE_AFTER_FRAMES="20")
+    number = getattr(signal, signame)
+    # the signal's default action in the child, whatever pytest inherited (nohup ignores SIGHUP)
     child = subprocess.Popen([sys.executable, "-m", "cli", "render", str(source / "long.csv"), "-o",
                               str(folder / "long.mp4"), "--size", "320x240", "-q"], stderr=subprocess.PIPE,
-                             text=True, env=env, start_new_session=True)
+                             text=True, env=env, start_new_session=True,
+                             preexec_fn=lambda: signal.signal(number, signal.SIG_DFL))
     heard = []
     for line in child.stderr:  # the render pauses mid-encode (encoder child running) and says so
         heard.append(line)
         if "paused after frame 20" in line:
             break
     assert heard and "paused" in heard[-1], "".join(heard)
-    number = getattr(signal, signame)
     os.killpg(child.pid, number)
     _, err = child.communicate(timeout=120)
     assert child.returncode == 128 + number, err

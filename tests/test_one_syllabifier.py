@@ -87,5 +87,5 @@ def test_syllabifying_a_long_file_without_words_is_linear_in_phones(tmp_path):
         return elapsed
 
     seconds(200)  # warm up (the rule set is read on first use)
-    small, large = min(seconds(1000) for _ in range(3)), seconds(8000)
+    small, large = min(seconds(1000) for _ in range(3)), min(seconds(8000) for _ in range(3))
     assert large < 24 * small, (small, large)  # 8x the phones: linear is ~8x, quadratic ~64x

@@ -40,3 +40,10 @@ def test_readme_rendering_example_runs(tmp_path, monkeypatch):
     exec(compile(block.replace("(640, 480)", "(96, 72)"), "README.md (rendering)", "exec"), {})
     with av.open("out.mp4") as container:
         assert container.streams.video[0].codec_context.width == 96
+
+
+def test_rules_readme_ruleset_example_runs(capsys):
+    text = (REPO / "rules" / "README.md").read_text(encoding="utf-8")
+    (block,) = re.findall(r"```python\n(.*?)```", text[:text.index("## Common syntax")], flags=re.S)
+    exec(compile(block, "rules/README.md (RuleSet)", "exec"), {})
+    assert "contact classes;" in capsys.readouterr().out

@@ -401,7 +401,7 @@ def test_progress_bar_on_a_terminal_and_silence_with_quiet(tmp_path):
     from synth.formats import write_trajectories
     from synth.types import Trajectories
 
-    n = 6000  # 60 s of movement: 1500 frames, several seconds of work
+    n = 2400  # 24 s of movement: 600 frames, several seconds of work
     values = np.zeros((n, 6))
     values[:, 1] = 0.5 * np.sin(np.arange(n) / 15.0)
     long_csv = tmp_path / "long.csv"
@@ -437,9 +437,11 @@ def test_ctrl_c_during_a_long_render_leaves_nothing(tmp_path):
     out = folder / "long.mp4"
     env = dict(os.environ, PYTHONPATH=str(REPO), INTRAORAL_TEST_PAUSE_AFTER_FRAMES="20")
     slots_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
+    # SIGINT's default action in the child (Python then raises KeyboardInterrupt on it), also when
+    # pytest was started with SIGINT ignored (a shell's background job)
     process = subprocess.Popen([sys.executable, "-m", "cli", "render", str(source / "long.csv"), "-o", str(out),
                                 "--size", "320x240", "-q"], stderr=subprocess.PIPE, text=True, env=env,
-                               start_new_session=True)
+                               start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     heard = []
     for line in process.stderr:  # the render pauses (encoder process running) and says so
         heard.append(line)
