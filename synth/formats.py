@@ -38,7 +38,7 @@ from synth.errors import IntraoralError, located
 from synth.phoneset import LENGTH_MARK, PAUSE, features, is_phone, lengthen
 from synth.pho import PhoLine, decode_pho, format_pho, parse_pho
 from synth.phonemap import PhoneLabeler
-from synth.word_timing import WordTime, timeline_from_word_times
+from synth.word_timing import WordTime, check_interval, timeline_from_word_times
 from synth.textgrid import (Interval, TextGrid, Tier, decode_text_file, format_number, format_textgrid, parse_textgrid,
                             read_textgrid_bytes)
 from synth.types import FRAME_RATE_HZ, TimedPhone, TimedSyllable, TimedWord, Timeline, Trajectories
@@ -433,15 +433,7 @@ class _JsonFields:
 def _check_order(path, spans: list[_Span], what: str) -> None:
     previous_end = 0.0
     for number, span in enumerate(spans):
-        where = located(path, span.line)
-        if span.start < 0:
-            raise IntraoralError(f"{where}: {what}[{number}] starts at {span.start:g} s, expected a time >= 0")
-        if span.end <= span.start:
-            raise IntraoralError(f"{where}: {what}[{number}]: end {span.end:g} s is not after start {span.start:g} s "
-                                 f"(expected increasing times)")
-        if span.start < previous_end - 1e-9:
-            raise IntraoralError(f"{where}: {what}[{number}] starts at {span.start:g} s, before the previous one ends "
-                                 f"({previous_end:g} s): expected non-overlapping times in order")
+        check_interval(located(path, span.line), f"{what}[{number}]", span.start, span.end, previous_end)
         previous_end = span.end
 
 

@@ -9,14 +9,20 @@ from __future__ import annotations
 
 import math
 import os
+import re
 
 from synth.errors import IntraoralError, located
 
+_UTF8_SEQUENCE = re.compile(rb"[\xc2-\xf4][\x80-\xbf]+")
 
-def decode_text(data: bytes, path) -> str:
+
+def decode_text(data: bytes, path, *, latin1: bool = False) -> str:
     """Decode a text file's bytes: UTF-16 with a byte-order mark, else UTF-8 (BOM optional).
 
-    Anything else raises :class:`IntraoralError` naming the file, line and byte offset.
+    With ``latin1`` (Praat's rule for its own text files) bytes that are UTF-8 nowhere are read as
+    ISO-8859-1, and bytes that are UTF-8 in places and not elsewhere (IPA labels in UTF-8, a word in
+    Latin-1) are refused where Praat would read mojibake. Anything else raises
+    :class:`IntraoralError` naming the file, line and byte offset.
     """
     if data.startswith((b"\xff\xfe", b"\xfe\xff")):
         try:
@@ -27,8 +33,13 @@ def decode_text(data: bytes, path) -> str:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
-        raise IntraoralError(f"{located(path, line)}: byte {exc.start}: not UTF-8 or UTF-16 text "
-                             f"(expected UTF-8, or UTF-16 with a byte-order mark)") from None
+        if not latin1:
+            raise IntraoralError(f"{located(path, line)}: byte {exc.start}: not UTF-8 or UTF-16 text "
+                                 f"(expected UTF-8, or UTF-16 with a byte-order mark)") from None
+        if _UTF8_SEQUENCE.search(data):
+            raise IntraoralError(f"{located(path, line)}: byte {exc.start}: not UTF-8 or UTF-16 text, though other "
+                                 f"lines are UTF-8 (save the file in one encoding, e.g. UTF-8)") from None
+        return data.decode("iso-8859-1")
 
 
 def read_text_file(path: str | os.PathLike, what: str = "text file") -> str:

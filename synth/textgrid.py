@@ -103,28 +103,10 @@ def _is_key_word(word: str) -> bool:
     return core in _KEY_WORDS or core == ""
 
 
-_UTF8_SEQUENCE = re.compile(rb"[\xc2-\xf4][\x80-\xbf]+")
-
-
 def decode_praat_text(data: bytes, path) -> str:
-    """Text of a Praat text file: UTF-16 with a BOM, else UTF-8 (BOM optional), else ISO-8859-1.
-
-    One refusal where Praat would read mojibake: bytes that are UTF-8 in places and not elsewhere
-    (IPA labels in UTF-8, a word in Latin-1) give IntraoralError naming the first bad byte's line.
-    """
-    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
-        try:
-            return data.decode("utf-16")
-        except UnicodeDecodeError as exc:
-            raise IntraoralError(f"{path}: byte {exc.start}: not valid UTF-16 text") from None
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        if _UTF8_SEQUENCE.search(data):
-            line = data[: exc.start].count(b"\n") + 1
-            raise IntraoralError(f"{located(path, line)}: byte {exc.start}: not UTF-8 or UTF-16 text, though other "
-                                 f"lines are UTF-8 (save the file in one encoding, e.g. UTF-8)") from None
-        return data.decode("iso-8859-1")
+    """Text of a Praat text file: UTF-16 with a BOM, else UTF-8 (BOM optional), else ISO-8859-1
+    (:func:`synth.textfile.decode_text` with ``latin1``)."""
+    return decode_text(data, path, latin1=True)
 
 
 def decode_text_file(data: bytes, path) -> str:

@@ -43,16 +43,8 @@ def _check(words: list[WordTime], path) -> list[WordTime]:
             else:
                 pending.append(word.text)
             continue
-        where = located(path, word.line)
-        if word.start < 0:
-            raise IntraoralError(f"{where}: word {number} {word.text.strip()!r} starts at {word.start:g} s, "
-                                 f"expected a time >= 0")
-        if word.end <= word.start:
-            raise IntraoralError(f"{where}: word {number} {word.text.strip()!r}: end {word.end:g} s is not after "
-                                 f"start {word.start:g} s (expected increasing times)")
-        if word.start < previous_end - 1e-9:
-            raise IntraoralError(f"{where}: word {number} {word.text.strip()!r} starts at {word.start:g} s, before "
-                                 f"the previous word ends ({previous_end:g} s): expected words in order")
+        check_interval(located(path, word.line), f"word {number} {word.text.strip()!r}", word.start, word.end,
+                       previous_end, previous="the previous word", expected="words in order")
         text = " ".join(pending + [word.text])
         pending = []
         timed.append(WordTime(text, word.start, word.end, word.line))
@@ -63,6 +55,20 @@ def _check(words: list[WordTime], path) -> list[WordTime]:
     if pending:  # nothing timed after them: they belong to nothing we can place
         timed[-1].text += " " + " ".join(pending)
     return timed
+
+
+def check_interval(where: str, name: str, start: float, end: float, previous_end: float, *,
+                   previous: str = "the previous one", expected: str = "non-overlapping times in order") -> None:
+    """Refuse a timed interval (s) that starts before 0, does not end after its start, or starts
+    before ``previous_end``: IntraoralError ``WHERE: NAME ...`` (``where`` is file:line)."""
+    if start < 0:
+        raise IntraoralError(f"{where}: {name} starts at {start:g} s, expected a time >= 0")
+    if end <= start:
+        raise IntraoralError(f"{where}: {name}: end {end:g} s is not after start {start:g} s "
+                             f"(expected increasing times)")
+    if start < previous_end - 1e-9:
+        raise IntraoralError(f"{where}: {name} starts at {start:g} s, before {previous} ends "
+                             f"({previous_end:g} s): expected {expected}")
 
 
 def timeline_from_word_times(words: list[WordTime], path, *, end_s: float | None = None, rules=None) -> Timeline:
