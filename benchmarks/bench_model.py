@@ -5,8 +5,9 @@ virtual EPG, each as a ratio to the paper's 10 ms/frame for collision handling, 
 all three together against the issue's target of 20,000 frames/s. Then the command end to end:
 ``intraoral epg --trajectories F -o out.json`` on the same minute through ``cli.main`` (reading the
 file, the stages, writing the JSON) in a new process after its start-up (the same command on a
-one-frame file first: imports, model, caches), ``--repeats`` times, median; ``--against DIR`` times
-another checkout (e.g. a worktree of main) the same way, alternating.
+one-frame file first: imports, caches), ``--repeats`` times, each minus the command on one frame (its
+fixed part: parser, model file, tables), medians; ``--against DIR`` times another checkout (e.g. a
+worktree of main) the same way, alternating.
 
     python benchmarks/bench_model.py [--frames 6000] [--repeats 5] [--against DIR]
 """
@@ -104,10 +105,13 @@ def run(source):
     code = cli.main(["epg", "--trajectories", source, "-o", out, "-q"])
     assert code == 0, code
     return time.perf_counter() - wall, time.process_time() - cpu
-run(one)  # start-up: imports, the model, its caches (paid once per process)
+run(one)  # start-up: imports and first-use caches (paid once per process)
 startup = time.perf_counter() - start
-runs = [run(minute) for _ in range(int(repeats))]
-print(json.dumps({{"startup": startup, "runs": runs}}))
+runs, fixed = [], []
+for _ in range(int(repeats)):  # a command's own fixed part (parser, model file, its tables) is start-up too
+    fixed.append(run(one))
+    runs.append(run(minute))
+print(json.dumps({{"startup": startup, "runs": runs, "fixed": fixed}}))
 """
 
 
@@ -129,6 +133,7 @@ def end_to_end(acts: np.ndarray, repeats: int, against: str | None) -> None:
         roots.append((f"{against}", Path(against).resolve()))
     load_before = os.getloadavg()[0]
     runs: dict[str, list] = {name: [] for name, _ in roots}
+    fixed: dict[str, list] = {name: [] for name, _ in roots}
     startups: dict[str, list] = {name: [] for name, _ in roots}
     with tempfile.TemporaryDirectory() as folder:
         minute, one = Path(folder) / "minute.csv", Path(folder) / "one.csv"
@@ -143,16 +148,17 @@ def end_to_end(acts: np.ndarray, repeats: int, against: str | None) -> None:
                                       capture_output=True, text=True, env=env, check=True)
                 report = json.loads(done.stdout.strip().splitlines()[-1])
                 runs[name] += report["runs"]
+                fixed[name] += report["fixed"]
                 startups[name].append(report["startup"])
-    print(f"intraoral epg --trajectories (a minute, {n} frames) -o out.json, end to end in the process after its "
-          f"start-up, {len(runs[roots[0][0]])} runs each, load {load_before:.1f} -> {os.getloadavg()[0]:.1f}:")
+    print(f"intraoral epg --trajectories (a minute, {n} frames) -o out.json, end to end (cli.main) minus the same "
+          f"command on one frame, in the process after its start-up, median of {len(runs[roots[0][0]])} pairs, "
+          f"load {load_before:.1f} -> {os.getloadavg()[0]:.1f}:")
     for name, _ in roots:
-        wall = np.array([w for w, _ in runs[name]])
-        cpu = np.array([c for _, c in runs[name]])
-        print(f"  {name:<28} {n / np.median(wall):8.0f} frames/s wall (median {np.median(wall):.3f} s, best "
-              f"{n / wall.min():.0f}/s), {n / np.median(cpu):8.0f} frames/s CPU (median {np.median(cpu):.3f} s); "
-              f"start-up {min(startups[name]):.2f} s; target {TARGET_FRAMES_PER_S}: "
-              f"{'met' if n / np.median(wall) >= TARGET_FRAMES_PER_S else 'NOT met'}")
+        wall = np.median([w for w, _ in runs[name]]) - np.median([w for w, _ in fixed[name]])
+        cpu = np.median([c for _, c in runs[name]]) - np.median([c for _, c in fixed[name]])
+        print(f"  {name:<28} {n / wall:8.0f} frames/s wall ({wall:.3f} s), {n / cpu:8.0f} frames/s CPU ({cpu:.3f} s); "
+              f"one frame {np.median([w for w, _ in fixed[name]]):.3f} s, process start-up {min(startups[name]):.2f} s; "
+              f"target {TARGET_FRAMES_PER_S}: {'met' if n / wall >= TARGET_FRAMES_PER_S else 'NOT met'} (wall)")
 
 
 if __name__ == "__main__":

@@ -160,12 +160,13 @@ def _tongue_midline(model, shapes) -> tuple[np.ndarray, np.ndarray]:
     return top[..., 0], top[..., 2]
 
 
-def _lip_grids(model, shapes, lip_a, columns, *, final_x: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def _lip_grids(model, shapes, lip_a, columns, *, pressed: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Upper and lower lip of the lip ``columns`` (indices) [shape=(n, c, R, 3)] mm, collisions
     resolved: in front of the teeth and against each other. Every step works on a vertex or a
     column alone, so a column comes out the same whichever other columns are computed with it
-    (tests/test_epg_json.py checks it against all columns). ``final_x=False`` leaves out the last
-    step, which moves pressed lips forward (x) and changes neither y nor z."""
+    (tests/test_epg_json.py checks it against all columns). ``pressed=False``: the lips in front of
+    the teeth only, before they press against each other (which leaves the gap between them as it
+    was where they do not overlap, and makes it 0 where they do: :func:`lip_gap_and_port_area`)."""
     tract, meta = model.tract, model.metadata
     lips, teeth = meta["lips"], meta["teeth"]
     n = lip_a.shape[0]
@@ -198,6 +199,8 @@ def _lip_grids(model, shapes, lip_a, columns, *, final_x: bool = True) -> tuple[
     # lips against each other, column by column: overlapping red edges meet half-way
     u_grid = upper.reshape(n, len(columns), rows, 3)
     l_grid = lower.reshape(n, len(columns), rows, 3)
+    if not pressed:
+        return u_grid, l_grid
     u_low = u_grid[..., 2].min(axis=2)
     top = l_grid[..., 2].argmax(axis=2)
     l_high = np.take_along_axis(l_grid[..., 2], top[..., None], 2)[..., 0]
@@ -210,8 +213,7 @@ def _lip_grids(model, shapes, lip_a, columns, *, final_x: bool = True) -> tuple[
     meet = np.where(at_teeth, l_high, meet)
     u_grid[..., 2] = np.where(overlap[..., None], np.maximum(u_grid[..., 2], meet[..., None]), u_grid[..., 2])
     l_grid[..., 2] = np.where(overlap[..., None], np.minimum(l_grid[..., 2], meet[..., None]), l_grid[..., 2])
-    for lip in (upper, lower) if final_x else ():
-        # pressed up or down, a lip may have reached the teeth: in front again (x only)
+    for lip in (upper, lower):   # pressed up or down, a lip may have reached the teeth: in front again (x only)
         pressed_z = lip[..., 2].copy()
         in_front_of_the_teeth(lip)
         lip[..., 2] = pressed_z
@@ -308,7 +310,9 @@ def lip_gap_and_port_area(model, shapes: Shapes, tongue_midline: tuple[np.ndarra
                           + _deformed(model.tract, "lower_lip", lip_a, edge)[..., 1])
         wanted = np.nonzero((np.abs(column_y) <= CENTRAL_HALF_WIDTH_MM).any(axis=0))[0]
     if wanted.size:
-        lip_gap = _lip_gap(*_lip_grids(model, shapes, lip_a, wanted, final_x=False), edge_row)[2]
+        # Pressing the lips together moves z to the meeting plane only where they overlap (gap 0
+        # there) and the last step moves x only: the gap is that of the lips before they press.
+        lip_gap = _lip_gap(*_lip_grids(model, shapes, lip_a, wanted, pressed=False), edge_row)[2]
     else:
         lip_gap = np.zeros(n)
     tongue_x, tongue_z = tongue_midline if tongue_midline is not None else _tongue_midline(model, shapes)
