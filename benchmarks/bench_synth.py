@@ -39,8 +39,9 @@ def main() -> None:
     args = parser.parse_args()
 
     start = time.perf_counter()
-    import synth.formant  # noqa: F401  (imports scipy.signal: a one-off start-up cost, not a stage)
+    import synth.formant  # noqa: F401
     import synth.articulatory  # noqa: F401
+    import scipy.signal  # noqa: F401  (the voices import it on first use: start-up, not a stage)
     import render.video  # noqa: F401
     import_s = time.perf_counter() - start
     from synth.audio import voice_function
