@@ -271,9 +271,13 @@ def epg_frames_to_json(epg: EpgFrames, model=None, timeline=None, shapes=None) -
             gap, port = lip_gap_and_port_area(model, shapes)
     out = {"electrodes": N_ELECTRODES, "frames": frame_dicts(epg, model, activations, names, gap, port)}
     if timeline is not None:
-        out["phones"] = [{"phone": p.phone, "start": round(p.start, 4), "end": round(p.end, 4)}
-                         for p in timeline.phones]
+        out["phones"] = phone_intervals(timeline)
     return out
+
+
+def phone_intervals(timeline) -> list[dict]:
+    """The ``phones`` of the JSON form: phone, start and end (s, 4 decimals)."""
+    return [{"phone": p.phone, "start": round(p.start, 4), "end": round(p.end, 4)} for p in timeline.phones]
 
 
 def frame_dicts(epg: EpgFrames, model=None, activations=None, names=None, lip_gap_mm=None,

@@ -57,8 +57,9 @@ def write_epg_json(path: str | os.PathLike, chunks: Iterable[EpgChunk], model=No
             frames += chunk.epg.contacts.shape[0]
         out.write(b"]")
         if timeline is not None:
-            phones = [{"phone": p.phone, "start": round(p.start, 4), "end": round(p.end, 4)} for p in timeline.phones]
-            out.write(b', "phones": ' + json.dumps(phones, ensure_ascii=False).encode("utf-8"))
+            from synth.epg import phone_intervals
+
+            out.write(b', "phones": ' + json.dumps(phone_intervals(timeline), ensure_ascii=False).encode("utf-8"))
         out.write(b"}\n")
     return frames
 
