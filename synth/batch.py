@@ -63,8 +63,8 @@ class Options:
     model: str | None = None
     workers_here: int = 1
     """Worker processes sharing this machine's CPUs (set by :func:`run_batch`): with more than one,
-    each encodes its videos in its own process on its share of the CPUs (the other workers keep the
-    rest busy; an encoder process or x264 threads of its own would only cost start-up and contention)."""
+    each encodes its videos in its own process (the other workers keep the other CPUs busy; an
+    encoder process per row would only cost its start-up)."""
 
 
 def parse_formats(text: str) -> tuple[str, ...]:
@@ -287,9 +287,11 @@ def _write_output(kind: str, target: Path, result, options: Options, *, view: st
     if kind == "mp4":
         renderer = _worker_renderer(model, options.model, checked["view"], checked["size"], checked["background"],
                                     options.msaa)
-        encoding = {}
+        # One x264 thread always: x264's output depends on its thread count, and a row's video must be
+        # the same bytes whatever the workers, the engine or the machine's CPUs.
+        encoding = {"encoder_threads": 1}
         if options.workers_here > 1:
-            encoding = {"encoder": "thread", "encoder_threads": max(1, (os.cpu_count() or 1) // options.workers_here)}
+            encoding["encoder"] = "thread"
         result.write_video(target, view=view, size=options.size, fps=options.fps, background=options.background,
                            msaa=options.msaa, renderer=renderer, **encoding)
     elif kind == "wav":

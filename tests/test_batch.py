@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -187,17 +188,27 @@ def test_parallel_workers_start_the_longest_rows_first_and_encode_in_process(tmp
     assert [job["id"] for job in jobs] == ["short", "long", "middle"] and jobs[0]["options"].workers_here == 1
 
 
-def test_a_worker_sharing_the_machine_encodes_in_process_on_its_share(tmp_path, monkeypatch):
+def test_a_row_makes_the_same_video_bytes_alone_or_beside_other_workers(tmp_path):
     from synth import batch
     from synth.pipeline import synthesise
 
-    calls = []
-    result = synthesise("Hej.", voice="formant")
-    monkeypatch.setattr(type(result), "write_video", lambda self, target, **options: calls.append(options))
-    monkeypatch.setattr(batch, "_worker_renderer", lambda *args: "renderer")
-    for workers_here in (1, 2):
-        options = batch.Options(formats=("mp4",), workers_here=workers_here)
-        batch._write_output("mp4", tmp_path / "x.mp4", result, options, view="sagittal",
-                            checked={"view": "sagittal", "size": (32, 24), "background": None}, model=result.model)
-    assert "encoder" not in calls[0]
-    assert calls[1]["encoder"] == "thread" and calls[1]["encoder_threads"] == max(1, (os.cpu_count() or 1) // 2)
+    result = synthesise("Hej då.", voice="formant")
+    videos = []
+    for workers_here in (1, 2):   # in-process encoder beside other workers, the usual one alone
+        options = batch.Options(formats=("mp4",), size="320x240", fps=25, workers_here=workers_here)
+        target = tmp_path / f"x{workers_here}.mp4"
+        batch._write_output("mp4", target, result, options, view="sagittal",
+                            checked={"view": "sagittal", "size": (320, 240), "background": None}, model=result.model)
+        videos.append(target.read_bytes())
+    # x264 writes other bytes with two threads than with one: both runs must use one
+    from render.video import write_video
+
+    frames = [np.full((240, 320, 3), 40 * k, np.uint8) for k in range(2)] * 10
+    two = tmp_path / "two.mp4"
+    write_video(two, iter([np.roll(f, 7 * k, axis=1) for k, f in enumerate(frames)]), fps=25, encoder="thread",
+                threads=2, total_frames=20)
+    one = tmp_path / "one.mp4"
+    write_video(one, iter([np.roll(f, 7 * k, axis=1) for k, f in enumerate(frames)]), fps=25, encoder="thread",
+                threads=1, total_frames=20)
+    assert videos[0] == videos[1] and len(videos[0]) > 1000
+    assert one.read_bytes() != two.read_bytes()
