@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -160,3 +161,54 @@ def test_dask_cluster_makes_the_same_bytes_as_the_local_engine(tmp_path, timing_
     assert made == sorted(p.name for p in (tmp_path / "dask").iterdir() if p.name != "summary.jsonl")
     for name in made:
         assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "dask" / name).read_bytes(), name
+
+
+def test_parallel_workers_start_the_longest_rows_first_and_encode_in_process(tmp_path, monkeypatch):
+    from synth import batch
+
+    manifest = tmp_path / "rows.csv"
+    manifest.write_text("id,text\nshort,Hej.\nlong,Sju sjösjuka sjömän på ett skepp.\nmiddle,Barnen leker.\n",
+                        encoding="utf-8")
+    seen = {}
+
+    def pool(jobs, workers, setup):  # what the pool would be given, made here in order
+        seen["order"] = [job["id"] for job in jobs]
+        seen["workers_here"] = {job["options"].workers_here for job in jobs}
+        for job in jobs:
+            yield {"id": job["id"], "line": job["line"], "status": "failed", "seconds": 0.0, "error": "not made"}
+
+    monkeypatch.setattr(batch, "_pool_reports", pool)
+    batch.run_batch(manifest, tmp_path / "out", batch.Options(formats=("wav",)), workers=2)
+    assert seen == {"order": ["long", "middle", "short"], "workers_here": {2}}
+    # one worker: the manifest's order, and the video encoder as for a single synth
+    jobs = []
+    monkeypatch.setattr(batch, "make_row", lambda job: jobs.append(job) or {
+        "id": job["id"], "line": job["line"], "status": "failed", "seconds": 0.0, "error": "not made"})
+    batch.run_batch(manifest, tmp_path / "out1", batch.Options(formats=("wav",)), workers=1)
+    assert [job["id"] for job in jobs] == ["short", "long", "middle"] and jobs[0]["options"].workers_here == 1
+
+
+def test_a_row_makes_the_same_video_bytes_alone_or_beside_other_workers(tmp_path):
+    from synth import batch
+    from synth.pipeline import synthesise
+
+    result = synthesise("Hej då.", voice="formant")
+    videos = []
+    for workers_here in (1, 2):   # in-process encoder beside other workers, the usual one alone
+        options = batch.Options(formats=("mp4",), size="320x240", fps=25, workers_here=workers_here)
+        target = tmp_path / f"x{workers_here}.mp4"
+        batch._write_output("mp4", target, result, options, view="sagittal",
+                            checked={"view": "sagittal", "size": (320, 240), "background": None}, model=result.model)
+        videos.append(target.read_bytes())
+    # x264 writes other bytes with two threads than with one: both runs must use one
+    from render.video import write_video
+
+    frames = [np.full((240, 320, 3), 40 * k, np.uint8) for k in range(2)] * 10
+    two = tmp_path / "two.mp4"
+    write_video(two, iter([np.roll(f, 7 * k, axis=1) for k, f in enumerate(frames)]), fps=25, encoder="thread",
+                threads=2, total_frames=20)
+    one = tmp_path / "one.mp4"
+    write_video(one, iter([np.roll(f, 7 * k, axis=1) for k, f in enumerate(frames)]), fps=25, encoder="thread",
+                threads=1, total_frames=20)
+    assert videos[0] == videos[1] and len(videos[0]) > 1000
+    assert one.read_bytes() != two.read_bytes()
