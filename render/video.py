@@ -146,9 +146,10 @@ class _Muxer:
         # veryfast with the cheapest motion search and no B-frames: x264 alone 4.0 -> 2.6-3.0 ms per
         # 640x480 frame on one core, files ~15 % larger at the same constant quality (crf 20)
         self.video.options = {"preset": "veryfast", "crf": "20", "x264-params": X264_PARAMS}
-        # threads=None: one x264 thread per CPU (up to 4); the child encoder process uses one,
-        # as the renderer keeps the other CPUs busy and x264's threads cost ~1 ms CPU per frame
-        self.video.codec_context.thread_count = threads or max(1, min(4, os.cpu_count() or 1))
+        # threads=None: one x264 thread, as in the child encoder process: x264 writes other bytes
+        # with more threads, so the MP4 would depend on the machine's CPUs and on the video's
+        # length (which picks thread or process); its threads also cost ~1 ms CPU per frame
+        self.video.codec_context.thread_count = threads or 1
         self.audio_stream = self.container.add_stream("aac", rate=sample_rate)
         self.audio_stream.layout = "mono"
         self.audio_stream.bit_rate = 96000
@@ -235,8 +236,8 @@ def write_video(path, frames_iter: Iterable[np.ndarray], *, fps=50, audio=None, 
     ``encoder``: ``thread`` encodes in a thread of this process; ``process`` in a child Python
     process fed through a pipe, which truly runs beside the renderer (moderngl keeps Python's GIL
     while llvmpipe draws, so an encoder thread mostly waits for it); ``auto`` picks by length.
-    ``threads``: x264's threads in ``thread`` mode (default one per CPU, up to 4; the encoder
-    process always uses one).
+    ``threads``: x264's threads in ``thread`` mode (default one, as the encoder process always
+    uses: the same bytes whichever mode and machine).
     """
     fps = check_fps(fps)
     if encoder not in ENCODERS:

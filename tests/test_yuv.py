@@ -57,3 +57,18 @@ def test_changed_box_is_the_even_box_round_the_changes():
     b[30, 40, 2] = 1
     r0, r1, c0, c1 = yuv.changed_box(b)
     assert (r0, r1) == (12, 32) and c0 <= 21 and c1 >= 41 and c0 % 2 == 0 and c1 % 2 == 0 and c1 - c0 <= 28
+
+
+def test_the_mp4_is_the_same_bytes_from_the_encoder_thread_and_the_encoder_process(tmp_path):
+    from render.video import write_video
+
+    rng = np.random.default_rng(5)
+    frames = [np.repeat(rng.integers(0, 256, (60, 80, 3), dtype=np.uint8), 4, axis=0).repeat(4, axis=1)
+              for _ in range(12)]
+    audio = (0.1 * np.sin(np.arange(12 * 441) / 7.0)).astype(np.float32)
+    written = {}
+    for encoder in ("thread", "process"):
+        path = tmp_path / f"{encoder}.mp4"
+        write_video(path, iter(frames), fps=25, audio=audio, sample_rate=22050, total_frames=12, encoder=encoder)
+        written[encoder] = path.read_bytes()
+    assert len(written["thread"]) > 1000 and written["thread"] == written["process"]
