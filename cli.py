@@ -645,8 +645,11 @@ def run_ema(args) -> int:
 # Audio: audio
 
 VOICE_CHOICES = ("articulatory", "formant", "espeak")
-VOICE_HELP = ("articulatory: the sound computed from the vocal tract's shape (default); formant: the "
-              "Klatt-style voice of per-phone formant rules; espeak: espeak-ng's own voice")
+DEFAULT_VOICE = "formant"
+"""synth.pipeline.DEFAULT_VOICE, repeated so that parsing the command line imports no NumPy (a test
+checks they agree)."""
+VOICE_HELP = ("formant (default): the Klatt-style voice of per-phone formant rules; articulatory: the sound "
+              "computed from the vocal tract's shape (less intelligible so far); espeak: espeak-ng's own voice")
 
 
 def register_audio(sub, parent) -> None:
@@ -657,7 +660,7 @@ def register_audio(sub, parent) -> None:
                    help="speak this timeline (.json, .TextGrid or .pho) with a built-in voice instead of text")
     add_phone_label_arguments(p)
     p.add_argument("-o", "--output", metavar="OUT", required=True, help="output audio file: .wav or .flac")
-    p.add_argument("--voice", choices=VOICE_CHOICES, default="articulatory", help=VOICE_HELP)
+    p.add_argument("--voice", choices=VOICE_CHOICES, default=DEFAULT_VOICE, help=VOICE_HELP)
     p.add_argument("--rate", type=finite_number, default=1.0, help="speaking rate factor (2 = twice as fast; default 1)")
     add_rules_argument(p)
     p.add_argument("--sample-rate", type=ascii_integer, default=None, metavar="HZ",
@@ -922,7 +925,7 @@ def register_synth(sub, parent) -> None:
     p.add_argument("--timing", metavar="FILE", help="phone timing (.TextGrid, .pho, .json) instead of text")
     p.add_argument("--audio", metavar="FILE", help="audio (WAV/FLAC) to go with --timing")
     add_phone_label_arguments(p)
-    p.add_argument("--voice", choices=VOICE_CHOICES, default="articulatory", help=VOICE_HELP)
+    p.add_argument("--voice", choices=VOICE_CHOICES, default=DEFAULT_VOICE, help=VOICE_HELP)
     p.add_argument("--rate", type=finite_number, default=1.0, help="speaking rate factor (2 = twice as fast)")
     add_rules_argument(p)
     p.add_argument("-o", "--output", metavar="FILE.mp4", required=True)

@@ -45,14 +45,17 @@ def main() -> int:
     articulatory_voice(timeline, sample_rate=args.sample_rate)  # warm-up
     best_total = best_tracks = best_synth = float("inf")
     best_art = best_art_tracks = best_art_synth = float("inf")
+    cpu_art = cpu_formant = float("inf")
     for _ in range(args.repeat):
         t0 = time.perf_counter()
         tracks, _ = articulatory_tracks(timeline, args.sample_rate, rules=rules)
         t1 = time.perf_counter()
         synthesise(tracks, rules)
         t2 = time.perf_counter()
+        c0 = time.process_time()
         articulatory_voice(timeline, sample_rate=args.sample_rate)
         t3 = time.perf_counter()
+        cpu_art = min(cpu_art, time.process_time() - c0)
         best_art_tracks, best_art_synth = min(best_art_tracks, t1 - t0), min(best_art_synth, t2 - t1)
         best_art = min(best_art, t3 - t2)
         t0 = time.perf_counter()
@@ -60,8 +63,10 @@ def main() -> int:
         t1 = time.perf_counter()
         synthesise(tracks, rules)
         t2 = time.perf_counter()
+        c0 = time.process_time()
         formant_voice(timeline, sample_rate=args.sample_rate)
         t3 = time.perf_counter()
+        cpu_formant = min(cpu_formant, time.process_time() - c0)
         best_tracks, best_synth = min(best_tracks, t1 - t0), min(best_synth, t2 - t1)
         best_total = min(best_total, t3 - t2)
     print(f"utterance: {len(timeline.phones)} phones, {duration:.2f} s of audio at {args.sample_rate} Hz")
@@ -73,6 +78,9 @@ def main() -> int:
     print(f"articulatory synthesis: {best_art_synth * 1000:8.1f} ms")
     print(f"articulatory_voice: {best_art * 1000:8.1f} ms (best of {args.repeat})")
     print(f"articulatory real-time factor: {duration / best_art:.1f}x faster than real time (target >= 20x)")
+    print(f"CPU time (this process; less sensitive to other load than the wall clock): formant "
+          f"{cpu_formant * 1000:.0f} ms = {duration / cpu_formant:.1f}x, articulatory {cpu_art * 1000:.0f} ms = "
+          f"{duration / cpu_art:.1f}x real time")
     print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(f"peak memory of this process (front end, timing, voice): {peak_mb:.0f} MB")

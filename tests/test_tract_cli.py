@@ -1,4 +1,4 @@
-"""`intraoral tract` and `intraoral formants` from the command line, and the articulatory voice as default."""
+"""`intraoral tract` and `intraoral formants` from the command line, and which voice speaks by default."""
 
 from __future__ import annotations
 
@@ -48,10 +48,15 @@ def test_tract_refuses_a_wrong_suffix_and_two_inputs_with_one_line(tmp_path):
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
 
 
-def test_audio_speaks_with_the_articulatory_voice_by_default(tmp_path):
+def test_audio_speaks_with_the_formant_voice_by_default_and_the_articulatory_one_when_asked(tmp_path):
+    """The default is the voice measured more intelligible (synth.pipeline.DEFAULT_VOICE: formant)."""
+    import cli
+    from synth import pipeline
+
+    assert cli.DEFAULT_VOICE == pipeline.DEFAULT_VOICE == "formant"
     out = tmp_path / "a.wav"
     result = run_cli("audio", "Hej", "-o", str(out))
     assert result.returncode == 0, result.stderr
-    assert "articulatory voice" in result.stderr
-    result = run_cli("audio", "Hej", "--voice", "formant", "-o", str(tmp_path / "b.wav"))
-    assert result.returncode == 0 and "formant voice" in result.stderr
+    assert "formant voice" in result.stderr
+    result = run_cli("audio", "Hej", "--voice", "articulatory", "-o", str(tmp_path / "b.wav"))
+    assert result.returncode == 0 and "articulatory voice" in result.stderr
