@@ -964,7 +964,7 @@ def run_synth(args) -> int:
     rules = rule_set(args)
     check_video_arguments(args)
     kind = pipeline.check_inputs(text=text_given(args), timing=args.timing, audio=args.audio, rate=args.rate,
-                                 voice=args.voice, file_voices=("articulatory",), accepts=("text", "timing"))
+                                 voice=args.voice, file_voices=(pipeline.DEFAULT_VOICE,), accepts=("text", "timing"))
     text = read_text_argument(args)
     if kind == "timing":
         result = pipeline.result_from_files(args.timing, args.audio, model=args.model, phone_map=args.phone_map,
