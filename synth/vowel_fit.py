@@ -25,7 +25,7 @@ import numpy as np
 
 from synth import phoneset
 from synth.errors import IntraoralError
-from synth.types import PARAMETERS
+from synth.types import PARAMETERS, TONGUE_PARAMETERS
 
 TABLE_FILE = "vowel_formants.tsv"
 """The rule file of the formant targets (a field of the RuleSet: ``rules.vowel_formants``)."""
@@ -110,24 +110,32 @@ def hvd_midpoint(vowel: str) -> tuple[np.ndarray, object]:
     return np.array([np.interp(middle, traj.times_s, traj.values[:, g]) for g in range(len(PARAMETERS))]), timeline
 
 
+def vowel_articulators(vowel: str) -> np.ndarray:
+    """The articulators other than the tongue and jaw (lips, velum) at the midpoint of ``vowel`` in
+    /hVd/ [shape=(P - 6,)], in :data:`PARAMETERS` order after the first six."""
+    activations, _ = hvd_midpoint(vowel)
+    return activations[len(TONGUE_PARAMETERS):]
+
+
 def static_formants(model, activations: np.ndarray, vowel: str, *, chunk: int = 1024) -> np.ndarray:
-    """F1..F3 [shape=(n, 3)] Hz computed from static articulations ``activations`` [shape=(n, 6)] with
-    the lips of ``vowel`` and the velopharyngeal port closed (NaN where a peak is missing, and where
-    the tract is closed: a section narrower than :data:`OPEN_TRACT_CM2`)."""
+    """F1..F3 [shape=(n, 3)] Hz computed from static articulations ``activations`` [shape=(n, 6)]
+    (JH TB TD TT TA TW) with the lips and velum of ``vowel`` at its /hVd/ midpoint (the lip geometry
+    of the speaker model, which the jaw carries) (NaN where a peak is missing, and where the tract is
+    closed: a section narrower than :data:`OPEN_TRACT_CM2`)."""
     from synth.acoustics import formants
-    from synth.area import LipsAndVelum, area_function, vowel_lips
+    from synth.area import area_function
     from synth.collision import resolve_collisions
     from synth.model import deform
 
-    activations = np.atleast_2d(np.asarray(activations, float))
+    activations = np.atleast_2d(np.asarray(activations, float))[:, :len(TONGUE_PARAMETERS)]
+    others = vowel_articulators(vowel)
     out = np.full((activations.shape[0], 3), np.nan)
     for lo in range(0, activations.shape[0], chunk):
         part = activations[lo:lo + chunk]
-        shapes = resolve_collisions(model, deform(model, part))
+        full = np.hstack([part, np.broadcast_to(others, (part.shape[0], others.size))])
+        shapes = resolve_collisions(model, deform(model, full, parameters=PARAMETERS, warn=False))
         shapes.times_s = np.arange(part.shape[0]) / 100.0
-        area_cm2, length_cm = vowel_lips(vowel, part[:, 0])
-        lips = LipsAndVelum(area_cm2, length_cm, np.zeros(part.shape[0]))
-        area = area_function(model, shapes, lips)
+        area = area_function(model, shapes)
         fm = formants(area)
         closed = area.areas_cm2.min(axis=1) < OPEN_TRACT_CM2
         out[lo:lo + chunk] = np.where(closed[:, None], np.nan, fm.frequencies_hz[:, :3])
@@ -153,17 +161,37 @@ class VowelFit:
     before_hz: np.ndarray
     after_hz: np.ndarray
     notes: list = field(default_factory=list)
+    alternatives: np.ndarray | None = None
+    """[shape=(k, 6)] the next best articulations of the search, best first (for the write step)."""
 
 
-def _iy_class_filter(model):
-    """Candidate filter keeping /iː/'s EPG contact class (both sides touched, no central closure)."""
+ALTERNATIVES = 40
+"""How many of the search's next best articulations the write step may try for a vowel."""
+PULL_BACK_STEPS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.25, 0.0)
+"""Shares of its fit a vowel is tried at (the rest its old targets) until the consonants keep their
+contact classes in its context and its own tract stays open."""
+CONTEXT_MARGIN = 0.05
+"""A vowel's contact class must also hold with TB and TD this much higher: in context the dorsum
+overshoots the /hVd/ midpoint a little (towards a velar or palatal consonant), and a vowel that only
+just stays open closes the palate there (contacts found /ʉː/ closing row 8 in every context)."""
+
+
+def vowel_class_filter(model, vowel: str):
+    """Candidate filter keeping ``vowel``'s EPG contact class (``rules/contacts.rules``: no complete
+    closure anywhere; /iː/ also both sides touched) at the candidate and with TB and TD raised by
+    :data:`CONTEXT_MARGIN` (the class of /iː/, which asks for contact, at the candidate only)."""
     from synth.tuning import ElectrodeLayout, contact_class_ok, model_evaluator
 
     evaluate = model_evaluator(model)
     layout = ElectrodeLayout.of_model(model)
+    raise_dorsum = np.zeros(len(TONGUE_PARAMETERS))
+    raise_dorsum[[TONGUE_PARAMETERS.index("TB"), TONGUE_PARAMETERS.index("TD")]] = CONTEXT_MARGIN
 
     def keep(candidates: np.ndarray) -> np.ndarray:
-        return contact_class_ok("iː", evaluate(candidates), layout)
+        ok = contact_class_ok(vowel, evaluate(candidates), layout)
+        if vowel != "iː":
+            ok = ok & contact_class_ok(vowel, evaluate(candidates + raise_dorsum[None, :]), layout)
+        return ok
 
     return keep
 
@@ -176,12 +204,12 @@ def vowel_bounds(model) -> np.ndarray:
     from rules.loader import load_target_rules
     from synth.tuning import TRACK_LIMIT
 
-    bounds = np.array(model.parameter_ranges, dtype=float)
+    bounds = np.array(model.parameter_ranges, dtype=float)[:len(TONGUE_PARAMETERS)]
     for block in load_target_rules().blocks:
         phones = block.header.selector.phones if block.header.selector.kind == "phones" else ()
         if not phones or any(p == phoneset.PAUSE or phoneset.is_vowel(p) for p in phones):
             continue
-        for g, name in enumerate(PARAMETERS):
+        for g, name in enumerate(TONGUE_PARAMETERS):
             target = block.targets.get(name)
             if target is None or target.onset is None or target.resistance >= 1.0:
                 continue
@@ -190,7 +218,7 @@ def vowel_bounds(model) -> np.ndarray:
                 bounds[g, 0] = max(bounds[g, 0], (-TRACK_LIMIT - r * own) / (1.0 - r))
                 bounds[g, 1] = min(bounds[g, 1], (TRACK_LIMIT - r * own) / (1.0 - r))
     # the retroflexes keep the most retracted tip of the corpus (a vowel goes no further back than -0.85)
-    ta = PARAMETERS.index("TA")
+    ta = TONGUE_PARAMETERS.index("TA")
     bounds[ta, 0] = max(bounds[ta, 0], -0.85)
     bounds[:, 1] = np.maximum(bounds[:, 1], bounds[:, 0])
     return bounds
@@ -202,9 +230,11 @@ def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quic
     docstring)."""
     ranges = vowel_bounds(model) if bounds is None else bounds
     low, high = ranges[:, 0], ranges[:, 1]
-    start = np.clip(start, low, high)
+    start = np.clip(np.asarray(start, float)[:len(TONGUE_PARAMETERS)], low, high)
     rng = np.random.default_rng(SEED + sum(map(ord, vowel)))
     target_hz = np.asarray(target.formants_hz, float)
+
+    seen_candidates, seen_errors = [], []
 
     def score(candidates):
         candidates = np.clip(candidates, low, high)
@@ -212,19 +242,26 @@ def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quic
         err = err + PULL * ((candidates - start[None, :]) ** 2).sum(axis=1)
         if candidate_filter is not None:
             err = np.where(candidate_filter(candidates), err, np.inf)
+        seen_candidates.append(candidates)
+        seen_errors.append(err)
         return candidates, err
 
     draws = RANDOM_DRAWS // (3 if quick else 1)
-    candidates = np.vstack([start[None, :], low + (high - low) * rng.random((draws, len(PARAMETERS)))])
+    candidates = np.vstack([start[None, :], low + (high - low) * rng.random((draws, len(TONGUE_PARAMETERS)))])
     candidates, err = score(candidates)
     best = candidates[int(np.argmin(err))]
-    offsets = np.stack(np.meshgrid(*[[-1.0, 0.0, 1.0]] * len(PARAMETERS), indexing="ij"), axis=-1).reshape(-1, 6)
+    offsets = np.stack(np.meshgrid(*[[-1.0, 0.0, 1.0]] * len(TONGUE_PARAMETERS), indexing="ij"),
+                       axis=-1).reshape(-1, len(TONGUE_PARAMETERS))
     for step in (GRID_STEPS[::2] if quick else GRID_STEPS):
         candidates, err = score(best[None, :] + step * offsets)
         best = candidates[int(np.argmin(err))]
     before = static_formants(model, start[None, :], vowel)[0]
     after = static_formants(model, best[None, :], vowel)[0]
-    return VowelFit(vowel, target.formants_hz, target.source, start, best, before, after)
+    every, errors = np.vstack(seen_candidates), np.concatenate(seen_errors)
+    order = [i for i in np.argsort(errors, kind="stable") if np.isfinite(errors[i])]
+    _, first = np.unique(np.round(every[order], 3), axis=0, return_index=True)
+    ranked = every[np.asarray(order)[np.sort(first)]] if order else np.zeros((0, len(start)))
+    return VowelFit(vowel, target.formants_hz, target.source, start, best, before, after, alternatives=ranked)
 
 
 def _relative_error(computed, target) -> float:
@@ -232,14 +269,43 @@ def _relative_error(computed, target) -> float:
     return float(np.mean(np.abs(computed[:2] / target[:2] - 1.0)))
 
 
-def context_classes_ok(model, consonants=CONTEXT_CONSONANTS) -> dict[str, bool]:
-    """Whether each EPG-tuned consonant keeps its contact class in /aCa/ with the active rules."""
+def context_classes_ok(model, consonants=CONTEXT_CONSONANTS, vowel: str = "a") -> dict[str, bool]:
+    """Whether each EPG-tuned consonant keeps its contact class in /VCV/ (``vowel``) with the active rules."""
     from synth.tuning import ElectrodeLayout, contact_class_ok, model_evaluator, vcv_midpoints
 
     evaluate = model_evaluator(model)
     layout = ElectrodeLayout.of_model(model)
-    contacts = evaluate(vcv_midpoints(list(consonants), "a"))
+    contacts = evaluate(vcv_midpoints(list(consonants), vowel))
     return {c: bool(contact_class_ok(c, contacts[i:i + 1], layout)[0]) for i, c in enumerate(consonants)}
+
+
+def knots_keep_classes(model, vowels: np.ndarray, held: dict[str, bool]) -> np.ndarray:
+    """[shape=(n,)] bool: for vowel articulations ``vowels`` [shape=(n, 6)], whether every consonant
+    of ``held`` that holds (``{consonant: True}``) keeps its contact class at its knot
+    ``r * own + (1 - r) * vowel`` (its onset targets and resistances in the target rules; a parameter
+    it leaves out follows the vowel) -- the consonant's midpoint in /VCV/, to first order."""
+    from rules.loader import load_target_rules
+    from synth.tuning import ElectrodeLayout, contact_class_ok, model_evaluator
+
+    evaluate = model_evaluator(model)
+    layout = ElectrodeLayout.of_model(model)
+    ok = np.ones(len(vowels), bool)
+    blocks = load_target_rules().blocks
+    for consonant, holds in held.items():
+        if not holds:
+            continue
+        knots = np.array(vowels, float)
+        for block in blocks:
+            selector = block.header.selector
+            if selector.kind != "phones" or consonant not in selector.phones or block.header.left or block.header.right:
+                continue
+            for g, name in enumerate(TONGUE_PARAMETERS):
+                target = block.targets.get(name)
+                if target is None or target.onset is None:
+                    continue
+                knots[:, g] = target.resistance * target.onset + (1.0 - target.resistance) * vowels[:, g]
+        ok &= contact_class_ok(consonant, evaluate(knots), layout)
+    return ok
 
 
 def _clip_to_ranges(model, values: np.ndarray) -> np.ndarray:
@@ -251,20 +317,22 @@ def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: i
     """Write the fitted articulations as the vowels' targets (``rules/targets.rules`` or ``path``).
 
     A short vowel's midpoint falls short of its target (the half-cosine pieces), so the targets are
-    corrected ``iterations`` times by what the /hVd/ midpoint still misses. Then /a/ is pulled back
-    towards its old targets while a consonant's contact class in /aCa/ is broken. Returns notes on
-    what was held back."""
+    corrected ``iterations`` times by what the /hVd/ midpoint still misses. Where a consonant tuned
+    by ``fit epg`` (t d n s l k) then loses, in /VCV/ with that vowel, the contact class it had there
+    before, or the vowel's tract closes, the search's next best articulations are tried in order,
+    then mixtures with the vowel's old targets (:data:`PULL_BACK_STEPS`). Returns notes on what was
+    held back."""
     from rules.loader import rewrite_targets, target_table
 
     notes = []
     old = target_table(path)
-    before_classes = context_classes_ok(model)
     targets = {f.vowel: f.best.copy() for f in fits}
+    before_classes = {v: context_classes_ok(model, vowel=v) for v in targets}
 
     def write(values: dict[str, np.ndarray]) -> None:
         from rules.ruleset import forget_default_rules
 
-        rewrite_targets(path, {v: {p: (round(float(x), 3), None) for p, x in zip(PARAMETERS, t)}
+        rewrite_targets(path, {v: {p: (round(float(x), 3), None) for p, x in zip(TONGUE_PARAMETERS, t)}
                                for v, t in values.items()})
         forget_default_rules()  # the stages read the shipped rules through the cached RuleSet
 
@@ -272,22 +340,52 @@ def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: i
     for _ in range(iterations):
         for f in fits:
             achieved, _ = hvd_midpoint(f.vowel)
-            targets[f.vowel] = _clip_to_ranges(model, targets[f.vowel] + (f.best - achieved))
+            targets[f.vowel] = _clip_to_ranges(model, targets[f.vowel] + (f.best - achieved[:len(TONGUE_PARAMETERS)]))
         write(targets)
-    if "a" in targets:
-        fitted = targets["a"]
-        previous = np.array([old.get("a", {}).get(p, (v, None))[0] for p, v in zip(PARAMETERS, fitted)])
-        for keep in (1.0, 0.75, 0.5, 0.25, 0.0):
-            if keep < 1.0:
-                write({"a": keep * fitted + (1.0 - keep) * previous})
-            now = context_classes_ok(model)
-            broken = [c for c, ok in now.items() if before_classes.get(c) and not ok]
-            if not broken:
-                if keep < 1.0:
-                    notes.append(f"a: kept at {keep:.0%} of its fit (the rest its old targets) so that the "
-                                 "consonants tuned in /aCa/ keep their contact classes")
+    def classes_hold(vowel):
+        now = context_classes_ok(model, vowel=vowel)
+        broken = [c for c, ok in now.items() if before_classes[vowel].get(c) and not ok]
+        open_tract = bool(np.all(np.isfinite(static_formants(model, hvd_midpoint(vowel)[0][None, :], vowel))))
+        return broken, open_tract
+
+    by_vowel = {f.vowel: f for f in fits}
+    for vowel, fitted in targets.items():
+        broken, open_tract = classes_hold(vowel)
+        if not broken and open_tract:
+            continue
+        # the next best articulations of the search, with the same /hVd/ correction, best first
+        fit = by_vowel[vowel]
+        chosen = None
+        alternatives = fit.alternatives if fit.alternatives is not None else np.zeros((0, len(TONGUE_PARAMETERS)))
+        if len(alternatives):  # first those whose consonant knots keep their classes (cheap, batched)
+            alternatives = alternatives[knots_keep_classes(model, alternatives, before_classes[vowel])][:ALTERNATIVES]
+        for rank, alternative in enumerate(alternatives):
+            candidate = _clip_to_ranges(model, alternative + (fitted - fit.best))
+            write({vowel: candidate})
+            if classes_hold(vowel) == ([], True):
+                chosen = rank
                 break
-            notes.append(f"a at {keep:.0%} of its fit: {', '.join(broken)} lose their contact class in /aCa/")
+        if chosen is not None:
+            targets[vowel] = candidate
+            notes.append(f"{vowel}: the search's {chosen + 2}. best articulation is written: with the best, "
+                         f"{', '.join(broken) if broken else 'nothing'} lose their contact class in /{vowel}C{vowel}/")
+            continue
+        write({vowel: fitted})
+        previous = np.array([old.get(vowel, {}).get(p, (v, None))[0] for p, v in zip(TONGUE_PARAMETERS, fitted)])
+        for keep in PULL_BACK_STEPS:
+            if keep < 1.0:
+                write({vowel: keep * fitted + (1.0 - keep) * previous})
+            broken, open_tract = classes_hold(vowel)
+            if not broken and open_tract:
+                if keep < 1.0:
+                    notes.append(f"{vowel}: kept at {keep:.0%} of its fit (the rest its old targets) so that the "
+                                 f"consonants tuned by fit epg keep their contact classes in /{vowel}C{vowel}/")
+                break
+            why = f"{', '.join(broken)} lose their contact class in /{vowel}C{vowel}/" if broken else "its tract closes"
+            notes.append(f"{vowel} at {keep:.0%} of its fit: {why}")
+        else:
+            write({vowel: fitted})
+            notes.append(f"{vowel}: no mixture with its old targets keeps both; the fit is kept")
     return notes
 
 
@@ -325,7 +423,7 @@ def run_fit_formants(args, rule_set=None) -> int:
     bounds = vowel_bounds(model)
     for vowel in vowels:
         start, _ = hvd_midpoint(vowel)
-        keep = _iy_class_filter(model) if vowel == "iː" else None
+        keep = vowel_class_filter(model, vowel)
         fits.append(fit_vowel(model, vowel, table[vowel], start, quick=args.quick, candidate_filter=keep,
                               bounds=bounds))
     notes = []
