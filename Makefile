@@ -6,11 +6,12 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: demo test venv clean
 
-# --no-compile: Python compiles what the tests import when they import it, not every module of
-# every dependency up front (the venv's own pip is recent enough for an editable install)
+# The venv gets no pip of its own (making one costs ~15 s): $(PYTHON)'s pip installs into it
+# (add more with `$(PYTHON) -m pip --python .venv/bin/python install ...`). --no-compile: Python
+# compiles what the tests import when they import it, not every module of every dependency up front.
 $(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --no-compile -e '.[test,cluster]'
+	$(PYTHON) -m venv --without-pip $(VENV)
+	$(PYTHON) -m pip --python $(BIN)/python install --quiet --no-compile -e '.[test,cluster]'
 	touch $(STAMP)
 
 venv: $(STAMP)
