@@ -63,7 +63,7 @@ FORMANT_CEILING_HZ = 5000.0
 N_FORMANTS = 5
 
 
-NASAL_PERIMETER_FACTOR = 1.0
+NASAL_PERIMETER_FACTOR = 3.0
 """The nasal passages are narrow and convoluted (septum, turbinates, meatuses): their wetted perimeter
 is several times that of a circle of the same area, so their viscous, thermal and wall losses are
 larger, which widens the nasal murmur's formants."""
@@ -295,3 +295,10 @@ def formants(af: AreaFunction, frequencies_hz: np.ndarray = FREQUENCIES_HZ) -> F
     front, _ = resonances(transfer.front, transfer.frequencies_hz, n_peaks=3, ceiling_hz=9000.0)
     return Formants(frequencies_hz=freqs, bandwidths_hz=bws, zeros_hz=zeros, zero_bandwidths_hz=zero_bws,
                     front_hz=front, constriction_cm2=area, constriction_section=section, times_s=af.times_s)
+
+
+def join_formants(parts: list) -> Formants:
+    """Consecutive :class:`Formants` (e.g. of the chunks of an utterance) joined into one."""
+    names = ("frequencies_hz", "bandwidths_hz", "zeros_hz", "zero_bandwidths_hz", "front_hz", "constriction_cm2",
+             "constriction_section", "times_s")
+    return Formants(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in names})
