@@ -949,7 +949,8 @@ def rewrite_targets(path: str | os.PathLike | None,
     """Rewrite target values in a target rule file in place, keeping comments and layout.
 
     ``changes`` is ``{phone: {parameter: (onset, offset_or_None)}}``; each phone must have a plain
-    block ``phone SYMBOL`` (a block listing only that phone). An existing parameter line keeps its
+    block ``phone SYMBOL`` (a block listing only that phone), or the key is the name of a block
+    written ``... as NAME``. An existing parameter line keeps its
     resistance and comment; a missing one is added after the block's last parameter line.
     ``path=None`` rewrites the shipped file. The result is re-parsed before it replaces the file, so
     a bad value leaves the file untouched.
@@ -965,6 +966,8 @@ def rewrite_targets(path: str | os.PathLike | None,
     for phone, params in changes.items():
         block = next((b for b in rules.blocks if b.header.is_plain and b.header.selector.kind == "phones"
                       and b.header.selector.phones == frozenset({phone})), None)
+        if block is None:       # a context block written `... as NAME` is rewritten by its name
+            block = next((b for b in rules.blocks if b.ref.name == phone), None)
         if block is None:
             group = [b for b in rules.blocks if b.header.is_plain and b.header.selector.kind == "phones"
                      and phone in b.header.selector.phones]

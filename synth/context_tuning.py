@@ -51,6 +51,8 @@ class Occurrence:
     midpoint: int
     """Index of its midpoint frame in the same arrays."""
     vcv: bool
+    phone: str = ""
+    """The phone (length mark dropped), whose natural pattern its midpoint is compared with."""
     anchor: bool = False
     """The /aCa/ context (:data:`synth.contacts.ANCHOR_VOWEL`)."""
 
@@ -92,11 +94,33 @@ def _spread(frames: np.ndarray, count: int) -> np.ndarray:
     return frames[np.unique(np.round(np.linspace(0, frames.size - 1, count)).astype(int))]
 
 
+def find_block(target_rules, name: str):
+    """The target block ``name`` stands for and the phones whose occurrences it moves: the plain block
+    ``phone NAME`` of a phone (its own, not a shared one), or the block written ``... as NAME``."""
+    if not name:
+        raise IntraoralError("expected a phone or a block name to tune")
+    named = [b for b in target_rules.blocks if b.ref.name == name]
+    if named:
+        block = named[0]
+        if block.header.selector.kind != "phones":
+            raise IntraoralError(f"{block.ref}: block {name!r} selects phones by class; only blocks that "
+                                 f"list their phones (phone k,ɡ,ŋ / ... as {name}) can be tuned")
+        return block, frozenset(p.rstrip("ː") for p in block.header.selector.phones)
+    block = next((b for b in target_rules.blocks if b.header.is_plain and b.header.selector.kind == "phones"
+                  and b.header.selector.phones == frozenset({name})), None)
+    if block is None:
+        raise IntraoralError(f"{target_rules.path}: no block 'phone {name}' of its own and no block "
+                             f"'... as {name}' to tune (give {name} a block of its own first)")
+    return block, frozenset({name.rstrip("ː")})
+
+
 def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, targets=None,
                   resistance: dict[str, float] | None = None, ranges=None, rule_set=None,
                   frames_per_window: int = FRAMES_PER_WINDOW) -> ContextProblem:
     """Collect the frames of every occurrence of ``phone`` in the battery, with their base activations
-    and gains for changes of the targets of its plain block ``phone X`` in the target rules.
+    and gains for changes of the targets of its plain block ``phone X`` in the target rules. ``phone``
+    may instead name a context block (``phone k,ɡ,ŋ / [back] _ as NAME``, a context-dependent target):
+    then the occurrences are those of its phones whose frames that block moves (:func:`find_block`).
     ``resistance`` {parameter: R} replaces the block's resistances (the knots are recomputed from the
     vowel track: ``R * target + (1 - R) * track``). ``ranges`` (lowest, highest) [shape=(6,)] bound
     the phone's knots (default the model's parameter ranges: the jaw never closes past occlusion)."""
@@ -114,19 +138,15 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
         ranges = parameter_ranges(load_model())
     knot_low, knot_high = (np.maximum(np.asarray(r, dtype=float), -1.0) if k == 0 else
                            np.minimum(np.asarray(r, dtype=float), 1.0) for k, r in enumerate(ranges))
-    block = next((b for b in target_rules.blocks if b.header.is_plain and b.header.selector.kind == "phones"
-                  and b.header.selector.phones == frozenset({phone})), None)
-    if block is None:
-        raise IntraoralError(f"{target_rules.path}: no block 'phone {phone}' of its own to tune "
-                             f"(give {phone} a block of its own first)")
+    block, phones = find_block(target_rules, phone)
     refs = {name: str(t.ref) for name, t in block.targets.items() if t.onset is not None}
     tuned = np.array([name in refs for name in PARAMETERS])
     current = {name: (t.onset, t.offset if t.offset_given else None)
                for name, t in block.targets.items() if t.onset is not None}
     all_contexts = context_battery() if contexts is None else contexts
-    chosen = [c for c in all_contexts if any(p == phone or p.rstrip("ː") == phone for p in c.word.phones)]
+    chosen = [c for c in all_contexts if any(p.rstrip("ː") in phones for p in c.word.phones)]
     if not chosen:
-        raise IntraoralError(f"no context of the battery has /{phone}/")
+        raise IntraoralError(f"no context of the battery has /{'/ /'.join(sorted(phones))}/")
     bases, gains, occurrences, sources = [], [], [], []
     low = np.full(len(PARAMETERS), -np.inf)
     high = np.full(len(PARAMETERS), np.inf)
@@ -167,7 +187,7 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
                 continue
             for i in indices:
                 p = timeline.phones[i]
-                if p.phone.rstrip("ː") != phone and p.phone != phone:
+                if p.phone.rstrip("ː") not in phones:
                     continue
                 rule = contact_rules.resolve(stream, where[i])
                 window = window_frames(times, p.start, p.end, rule.window) if rule else np.array([], int)
@@ -175,7 +195,7 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
                 middle = int(np.argmin(np.abs(times - 0.5 * (p.start + p.end))))
                 vcv = len(context.word.syllables) == 2 and len(context.word.phones) == 3
                 occ = Occurrence(context.label, rate, rule.contact_class if rule else None, np.array([], int), -1,
-                                 vcv=vcv, anchor=vcv and context.word.phones[0] == ANCHOR_VOWEL
+                                 vcv=vcv, phone=p.phone.rstrip("ː"), anchor=vcv and context.word.phones[0] == ANCHOR_VOWEL
                                  and context.word.phones[2] == ANCHOR_VOWEL)
                 local.append((occ, picked, middle))
                 wanted += picked + [middle]
@@ -192,7 +212,9 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
         for occ, picked, middle in local:
             occ.frames = np.array([position[f] for f in picked], dtype=int)
             occ.midpoint = position[middle]
-            occurrences.append(occ)
+            moved = np.abs(gain[[position[f] - offset for f in picked + [middle]]]).max() > 0
+            if moved:   # a context block moves only the occurrences in its context
+                occurrences.append(occ)
         bases.append(base)
         gains.append(gain)
         sources.append(np.stack([np.full(frames.size, rate_index), frames], axis=1))
@@ -209,7 +231,31 @@ class CandidateScores:
     """[shape=(m,)] window frames failing their class, over all occurrences."""
     violations: np.ndarray
     error: np.ndarray
-    """[shape=(m,)] mean electrode error (count of 62) at the /VCV/ midpoints at normal rate."""
+    """[shape=(m,)] the ranked electrode error (count of 62): :data:`ANCHOR_WEIGHT` of ``anchor_error``,
+    the rest ``vcv_error`` (either alone when the other has no context)."""
+    anchor_error: np.ndarray | None = None
+    """[shape=(m,)] the error at the /aCa/ midpoint (normal rate), ``None`` without that context."""
+    vcv_error: np.ndarray | None = None
+    """[shape=(m,)] the mean error at the /VCV/ midpoints (normal rate), ``None`` without them."""
+
+
+def natural_patterns(problem: ContextProblem, natural) -> list:
+    """Per occurrence, the natural pattern [shape=(62,)] bool its midpoint is compared with (``None``
+    where there is none): ``natural`` is one pattern for every occurrence, ``{phone: pattern}``, or
+    ``None``."""
+    if natural is None:
+        return [None] * len(problem.occurrences)
+    if isinstance(natural, dict):
+        return [natural.get(o.phone) for o in problem.occurrences]
+    return [natural] * len(problem.occurrences)
+
+
+def _mean_error(contacts: np.ndarray, problem: ContextProblem, patterns: list, chosen: list[int]) -> np.ndarray:
+    """[shape=(m,)] mean missing + false electrodes at the midpoints of the ``chosen`` occurrences;
+    ``contacts`` [shape=(m, F, 62)] indexed by the problem's frames."""
+    frames = [problem.occurrences[k].midpoint for k in chosen]
+    reference = np.stack([patterns[k] for k in chosen])
+    return (contacts[:, frames, :] != reference[None]).sum(axis=2).mean(axis=1)
 
 
 def score_candidates(problem: ContextProblem, deltas: np.ndarray, evaluate, grid,
@@ -234,15 +280,16 @@ def score_candidates(problem: ContextProblem, deltas: np.ndarray, evaluate, grid
         failing += (v > 0).sum(axis=1)
         violations += v.sum(axis=1)
     error = np.zeros(m)
-    if natural is not None:
-        mids = [o.midpoint for o in problem.occurrences if o.vcv and o.rate == 1.0]
-        anchors = [o.midpoint for o in problem.occurrences if o.vcv and o.rate == 1.0 and o.anchor]
-        if mids:
-            error = (contacts[:, mids, :] != natural[None, None, :]).sum(axis=2).mean(axis=1)
-        if anchors:     # most weight on /aCa/, the context the error was always reported in
-            error = ((1 - ANCHOR_WEIGHT) * error
-                     + ANCHOR_WEIGHT * (contacts[:, anchors, :] != natural[None, None, :]).sum(axis=2).mean(axis=1))
-    return CandidateScores(failing, violations, error)
+    anchor_error = vcv_error = None
+    patterns = natural_patterns(problem, natural)
+    mids = [k for k, o in enumerate(problem.occurrences) if o.vcv and o.rate == 1.0 and patterns[k] is not None]
+    anchors = [k for k in mids if problem.occurrences[k].anchor]
+    if mids:
+        error = vcv_error = _mean_error(contacts, problem, patterns, mids)
+    if anchors:         # most weight on /aCa/, the context the error was always reported in
+        anchor_error = _mean_error(contacts, problem, patterns, anchors)
+        error = (1 - ANCHOR_WEIGHT) * error + ANCHOR_WEIGHT * anchor_error
+    return CandidateScores(failing, violations, error, anchor_error, vcv_error)
 
 
 ANCHOR_WEIGHT = 0.8
@@ -282,14 +329,106 @@ def _seek_class(problem: ContextProblem, evaluate, grid, low: np.ndarray, high: 
     return np.clip(delta, low, high), samples
 
 
+def _standing(scores: CandidateScores, k: int = 0) -> tuple:
+    """Candidate ``k``'s (failing, violations, ranked error, /aCa/ error, /VCV/ error)."""
+    def part(values):
+        return float("nan") if values is None else float(values[k])
+
+    return (int(scores.failing[k]), int(scores.violations[k]), float(scores.error[k]),
+            part(scores.anchor_error), part(scores.vcv_error))
+
+
+def _ranking(candidates: np.ndarray, scores: CandidateScores) -> np.ndarray:
+    """Candidate indices best first: failing frames, violations, electrode error, distance from the start."""
+    distance = np.linalg.norm(candidates, axis=1)
+    return np.lexsort((distance, np.round(scores.error, 3), scores.violations, scores.failing))
+
+
+def _refine(phone, problem, best, evaluate, grid, natural, low, high, levels, rounds, progress):
+    """The paper's combinatorial search around ``best``: per level 3 (or ``points``) values per tuned
+    parameter, the best of the grid the next centre; ``rounds`` repeats the levels while it moves."""
+    evaluations = 0
+    for round_index in range(rounds):
+        moved_from = best.copy()
+        for points, step in levels:
+            offsets = (np.arange(points) - (points - 1) / 2) * step
+            axes = [np.unique(np.clip(c + offsets, lo, hi)) if t else np.array([c])
+                    for c, lo, hi, t in zip(best, low, high, problem.tuned)]
+            mesh = np.meshgrid(*axes, indexing="ij")
+            candidates = np.unique(np.round(np.stack([g.ravel() for g in mesh], axis=1), 6), axis=0)
+            scores = score_candidates(problem, candidates, evaluate, grid, natural)
+            evaluations += len(candidates)
+            order = _ranking(candidates, scores)
+            best = candidates[order[0]]
+            if progress:
+                progress(f"  /{phone}/ round {round_index + 1} step {step:g}: failing {scores.failing[order[0]]} "
+                         f"frames, violations {scores.violations[order[0]]}, error {scores.error[order[0]]:.2f}")
+        if np.allclose(best, moved_from):
+            break
+    return best, evaluations
+
+
+EXPLORE_SAMPLES = 20000
+"""Seeded random target changes screened by :func:`_explore`."""
+
+
+def _explore(problem: ContextProblem, evaluate, grid, natural: np.ndarray | None, low: np.ndarray, high: np.ndarray,
+             samples: int, seed: int = 0, keep: tuple[int, int] = (2000, 200)) -> tuple[np.ndarray | None, int]:
+    """A global look before the local search (which only sees +-0.375 around its start): ``samples``
+    seeded uniform target changes inside the bounds, screened in stages on few frames each — the /aCa/
+    midpoint (its class and electrode error), then every occurrence's midpoint (classes, error) —
+    before the best ``keep[1]`` are scored on every frame. Returns the best change by the full
+    ranking (or ``None`` when no candidate keeps the class at the screened midpoints) and the
+    number of frames evaluated."""
+    patterns = dict(zip(map(id, problem.occurrences), natural_patterns(problem, natural)))
+    rng = np.random.default_rng(seed)
+    span = np.where(problem.tuned, high - low, 0.0)
+    deltas = low + rng.random((samples, len(PARAMETERS))) * span
+    deltas = np.where(problem.tuned, deltas, 0.0)
+    evaluated = 0
+
+    def midpoint_scores(candidates, occurrences):
+        frames = np.array([o.midpoint for o in occurrences])
+        values = np.clip(problem.base[None, frames] + problem.gain[None, frames] * candidates[:, None, :], -1, 1)
+        contacts = np.asarray(evaluate(values.reshape(-1, len(PARAMETERS))), bool)
+        contacts = contacts.reshape(len(candidates), len(frames), -1)
+        failing = np.zeros(len(candidates), dtype=int)
+        for k, o in enumerate(occurrences):
+            if o.contact_class is not None:
+                failing += o.contact_class.violations(grid.grid(contacts[:, k]), grid.present) > 0
+        chosen = [k for k, o in enumerate(occurrences) if patterns[id(o)] is not None]
+        error = np.zeros(len(candidates))
+        if chosen:
+            reference = np.stack([patterns[id(occurrences[k])] for k in chosen])
+            error = (contacts[:, chosen] != reference[None]).sum(axis=2).mean(axis=1)
+        return failing, error, len(candidates) * len(frames)
+
+    anchors = [o for o in problem.occurrences if o.anchor and o.rate == 1.0]
+    if anchors and patterns[id(anchors[0])] is not None:
+        failing, error, n = midpoint_scores(deltas, anchors)
+        evaluated += n
+        order = np.lexsort((error, failing))[:keep[0]]
+        deltas = deltas[order[failing[order] == 0]]
+        if not len(deltas):
+            return None, evaluated
+    failing, error, n = midpoint_scores(deltas, problem.occurrences)
+    evaluated += n
+    deltas = deltas[np.lexsort((error, failing))[:keep[1]]]
+    scores = score_candidates(problem, deltas, evaluate, grid, natural)
+    evaluated += len(deltas) * problem.base.shape[0]
+    return deltas[_ranking(deltas, scores)[0]], evaluated
+
+
 @dataclass
 class ContextTuning:
     phone: str
     start: dict
     tuned: dict
-    before: tuple[int, int, float]
-    after: tuple[int, int, float]
-    """(failing frames, violations, mean midpoint error) before and after."""
+    before: tuple
+    after: tuple
+    """(failing frames, violations, ranked error, /aCa/ error, mean /VCV/ error) before and after; the
+    errors are counts of the 62 electrodes at the midpoints, NaN where the phone has no such context
+    or no natural pattern."""
     evaluations: int
     delta: np.ndarray = field(default_factory=lambda: np.zeros(len(PARAMETERS)))
 
@@ -297,12 +436,15 @@ class ContextTuning:
 def tune_over_contexts(phone: str, *, model=None, natural: np.ndarray | None = None, levels=CONTEXT_LEVELS,
                        rounds: int = 2, problem: ContextProblem | None = None,
                        contexts=None, seek: bool = True, seek_samples: int = SEEK_SAMPLES,
+                       explore: bool = True, explore_samples: int = EXPLORE_SAMPLES, seed: int = 0,
                        progress=None) -> ContextTuning:
     """Search ``phone``'s targets (every parameter its block sets, inside the bounds that keep its
     knots in [-1, 1]) for the best ranking over all
     contexts; ``rounds`` repeats the shrinking steps around the result while it moves. When the start
     fails some frames and ``seek`` is on, the search may start instead from the class-keeping
-    articulation nearest the phone's mean midpoint (:func:`_seek_class`), if that fails fewer."""
+    articulation nearest the phone's mean midpoint (:func:`_seek_class`), if that fails fewer. With
+    ``explore`` on, the local search also runs from the best of ``explore_samples`` seeded random
+    changes (:func:`_explore`; ``seed`` makes it the same every run), and the better result wins."""
     from synth.contacts import Grid
     from synth.model import load_model
     from synth.tuning import model_evaluator
@@ -318,18 +460,20 @@ def tune_over_contexts(phone: str, *, model=None, natural: np.ndarray | None = N
     # paper's +-0.4); the bounds keep the knots inside the parameter ranges and TA inside its range
     low = problem.delta_bounds[0].copy()
     high = problem.delta_bounds[1].copy()
+    from rules.loader import TARGET_LIMIT
     from synth.tuning import TARGET_RANGES
 
-    for j, name in enumerate(PARAMETERS):      # TA keeps the paper's range in the rules as well
-        if name in TARGET_RANGES and name in problem.targets:
+    for j, name in enumerate(PARAMETERS):      # written targets stay inside what the rule files accept
+        if name in problem.targets:            # (virtual targets to +-1.5; TA the paper's range)
             values = [v for v in problem.targets[name] if v is not None]
-            low[j] = max(low[j], TARGET_RANGES[name][0] - min(values))
-            high[j] = min(high[j], TARGET_RANGES[name][1] - max(values))
+            lowest, highest = TARGET_RANGES.get(name, (-TARGET_LIMIT, TARGET_LIMIT))
+            low[j] = max(low[j], lowest - min(values))
+            high[j] = min(high[j], highest - max(values))
     high = np.maximum(high, low)            # rules already outside a range: their nearest edge
     low = np.where(problem.tuned, low, 0.0)
     high = np.where(problem.tuned, high, 0.0)
     start_scores = score_candidates(problem, np.zeros((1, len(PARAMETERS))), evaluate, grid, natural)
-    before = (int(start_scores.failing[0]), int(start_scores.violations[0]), float(start_scores.error[0]))
+    before = _standing(start_scores)
     best = np.clip(np.zeros(len(PARAMETERS)), low, high)
     evaluations = 1
     if seek and before[0] > 0:
@@ -343,26 +487,29 @@ def tune_over_contexts(phone: str, *, model=None, natural: np.ndarray | None = N
                 if progress:
                     progress(f"  /{phone}/ re-centred on a class-keeping articulation: failing "
                              f"{scores.failing[1]} frames (from {scores.failing[0]})")
-    for round_index in range(rounds):
-        moved_from = best.copy()
-        for points, step in levels:
-            offsets = (np.arange(points) - (points - 1) / 2) * step
-            axes = [np.unique(np.clip(c + offsets, lo, hi)) if t else np.array([c])
-                    for c, lo, hi, t in zip(best, low, high, problem.tuned)]
-            mesh = np.meshgrid(*axes, indexing="ij")
-            candidates = np.unique(np.round(np.stack([g.ravel() for g in mesh], axis=1), 6), axis=0)
-            scores = score_candidates(problem, candidates, evaluate, grid, natural)
-            evaluations += len(candidates)
-            distance = np.linalg.norm(candidates, axis=1)
-            order = np.lexsort((distance, np.round(scores.error, 3), scores.violations, scores.failing))
-            best = candidates[order[0]]
+    starts = [best]
+    if explore:
+        found, checked = _explore(problem, evaluate, grid, natural, low, high, explore_samples, seed=seed)
+        evaluations += checked
+        if found is not None:
+            starts.append(found)
             if progress:
-                progress(f"  /{phone}/ round {round_index + 1} step {step:g}: failing {scores.failing[order[0]]} "
-                         f"frames, violations {scores.violations[order[0]]}, error {scores.error[order[0]]:.2f}")
-        if np.allclose(best, moved_from):
-            break
+                progress(f"  /{phone}/ explored {checked} seeded candidates; refining from the best too")
+    finishes = []
+    for start in starts:
+        refined, checked = _refine(phone, problem, start, evaluate, grid, natural, low, high, levels, rounds,
+                                   progress)
+        evaluations += checked
+        finishes.append(refined)
+    if len(finishes) > 1:
+        scores = score_candidates(problem, np.stack(finishes), evaluate, grid, natural)
+        evaluations += len(finishes)
+        order = _ranking(np.stack(finishes), scores)
+        best = finishes[order[0]]
+    else:
+        best = finishes[0]
     end_scores = score_candidates(problem, best[None], evaluate, grid, natural)
-    after = (int(end_scores.failing[0]), int(end_scores.violations[0]), float(end_scores.error[0]))
+    after = _standing(end_scores)
     tuned = {}
     for j, name in enumerate(PARAMETERS):
         if name in problem.targets:
@@ -372,22 +519,41 @@ def tune_over_contexts(phone: str, *, model=None, natural: np.ndarray | None = N
 
 
 def context_report(results: list[ContextTuning]) -> str:
-    """Before/after per phone: frames failing the class (of those judged), violations, and the mean
-    electrode error at the /VCV/ midpoints (count and % of 62)."""
-    head = (f"{'phone':<6}{'failing':>9}{'viol':>6}{'err':>7}{'err%':>7}   |{'failing':>9}{'viol':>6}"
-            f"{'err':>7}{'err%':>7}")
-    lines = ["EPG tuning over all contexts: before  |  after  (err = mean missing + false at the /VCV/ midpoints)",
-             head, "-" * len(head)]
+    """Before/after per phone: frames failing the class (of those judged), summed violations, and the
+    electrode error against the natural pattern at the midpoint in /aCa/ and as the mean over the
+    /VCV/ contexts (% of the 62 electrodes; '-' where the phone has no natural pattern); then the
+    mean /aCa/ error over the phones that have one."""
+    head = (f"{'phone':<6}{'failing':>8}{'viol':>6}{'/aCa/%':>8}{'VCV%':>7}   |{'failing':>8}{'viol':>6}"
+            f"{'/aCa/%':>8}{'VCV%':>7}")
+    lines = ["EPG tuning over all contexts: before  |  after  (electrode error = missing + false contacts "
+             "at the midpoint, % of 62)", head, "-" * len(head)]
+
+    def percent(value):
+        return f"{'-':>8}" if np.isnan(value) else f"{100 * value / 62:>8.1f}"
+
+    def cells(s):
+        return f"{s[0]:>8}{s[1]:>6}{percent(s[3])}{percent(s[4])[1:]}"
+
     for r in results:
-        def cells(s):
-            return f"{s[0]:>9}{s[1]:>6}{s[2]:>7.2f}{100 * s[2] / 62:>7.1f}"
         lines.append(f"{r.phone:<6}{cells(r.before)}   |{cells(r.after)}")
+    anchored = [r for r in results if not np.isnan(r.before[3])]
+    if anchored:
+        def mean(k):
+            return 100 * float(np.mean([getattr(r, k)[3] for r in anchored])) / 62
+        lines.append("-" * len(head))
+        lines.append(f"mean /aCa/ error of {' '.join(r.phone for r in anchored)}: "
+                     f"{mean('before'):.1f} % before, {mean('after'):.1f} % after")
     lines.append("")
     lines.append("tuned targets (" + " ".join(PARAMETERS) + "; offsets move with their onsets):")
     for r in results:
         lines.append(f"  {r.phone:<4} " + " ".join(f"{name} {r.start[name][0]:+.3f}->{r.tuned[name][0]:+.3f}"
                                               for name in PARAMETERS if name in r.tuned))
     return "\n".join(lines) + "\n"
+
+
+def _standing_json(standing: tuple) -> dict:
+    names = ("failing_frames", "violations", "ranked_error", "anchor_error", "vcv_error")
+    return {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in zip(names, standing)}
 
 
 def run_context_tuning(args, phones: list[str], natural: dict, model) -> int:
@@ -420,14 +586,15 @@ def run_context_tuning(args, phones: list[str], natural: dict, model) -> int:
     for phone in phones:
         if not quiet:
             print(f"tuning /{phone}/ over all contexts ...", file=sys.stderr)
-        reference = natural.get(phone)
         from synth.ema import parameter_ranges
 
         targets = load_target_rules(target_path) if args.write else rule_set.targets
         problem = build_problem(phone, contexts=contexts, targets=targets, rule_set=rule_set,
                                 ranges=parameter_ranges(model))
+        patterns = {p: v >= CONTACT_THRESHOLD for p, v in natural.items()
+                    if p in {o.phone for o in problem.occurrences}}
         result = tune_over_contexts(phone, model=model, levels=levels, rounds=max(1, args.rounds), problem=problem,
-                                    natural=None if reference is None else reference >= CONTACT_THRESHOLD,
+                                    natural=patterns or None,
                                     progress=None if quiet else (lambda text: print(text, file=sys.stderr)))
         results.append(result)
         if args.write:
@@ -443,8 +610,7 @@ def run_context_tuning(args, phones: list[str], natural: dict, model) -> int:
         data = {"parameters": list(PARAMETERS), "phones": [
             {"phone": r.phone, "start": {k: list(v) for k, v in r.start.items()},
              "tuned": {k: list(v) for k, v in r.tuned.items()},
-             "before": dict(zip(("failing_frames", "violations", "mean_error"), r.before)),
-             "after": dict(zip(("failing_frames", "violations", "mean_error"), r.after)),
+             "before": _standing_json(r.before), "after": _standing_json(r.after),
              "evaluations": r.evaluations} for r in results]}
         write_text_atomic(args.output, json.dumps(data, ensure_ascii=False, indent=1) + "\n")
     return 0

@@ -637,9 +637,14 @@ def run_tuning_command(args) -> int:
     phones = [p.strip() for p in args.phones.split(",") if p.strip()]
     if not phones:
         raise IntraoralError("--phones: expected a comma-separated list of consonants, e.g. t,d,n,s,l,k")
+    blocks = set()
+    if args.vowel is None:      # over all contexts a context block (phone k / [back] _ as NAME) can be tuned too
+        from rules.ruleset import resolve
+
+        blocks = {b.ref.name for b in resolve(getattr(args, "rule_set", None)).targets.blocks if b.ref.name}
     for p in phones:
-        if not is_phone(p):
-            raise IntraoralError(f"--phones: unknown phone {p!r}")
+        if not is_phone(p) and p not in blocks:
+            raise IntraoralError(f"--phones: unknown phone {p!r}" + (" (nor a target block's name)" if blocks else ""))
     if args.vowel is not None and not is_phone(args.vowel):
         raise IntraoralError(f"--vowel: unknown phone {args.vowel!r}")
     reference_path = Path(args.reference) if args.reference else DEFAULT_REFERENCE
@@ -648,11 +653,11 @@ def run_tuning_command(args) -> int:
     model = load_model(args.model) if args.model else load_model()
     layout = ElectrodeLayout.of_model(model)
     natural = read_reference(reference_path, layout)
-    absent = [p for p in phones if p not in natural and not has_contact_class(p)]
+    absent = [p for p in phones if p not in blocks and p not in natural and not has_contact_class(p)]
     if absent:
         raise IntraoralError(f"{reference_path}: no reference pattern for {', '.join(absent)} "
                              f"(has {', '.join(sorted(natural))}; without one a phone needs a contact class)")
-    class_only = [p for p in phones if p not in natural]
+    class_only = [p for p in phones if p not in natural and p not in blocks]
     for p in class_only:    # no natural pattern: keep the class with as little contact as possible
         natural[p] = np.zeros(N_ELECTRODES)
     if args.vowel is None:      # issue 13: the targets over every context of the class battery
