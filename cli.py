@@ -423,6 +423,10 @@ def register_model(sub, parent) -> None:
     p.add_argument("--rate", type=float, action="append", default=None,
                    help="speaking rate (may be given more than once; default 1 and 1.5)")
     p.add_argument("--failures", action="store_true", help="list only the checks that fail")
+    p.add_argument("--errors", action="store_true",
+                   help="also the electrode error per phone against the natural pattern (/aCa/ and mean /VCV/)")
+    p.add_argument("--reference", metavar="FILE", default=None,
+                   help="natural EPG patterns for --errors (default ../shared/reference/epg_mocha_msak0.tsv)")
     p.add_argument("--model", metavar="FILE", help="tongue model file (default: the shipped speaker)")
     p.add_argument("--rules", metavar="DIR", help="folder with alternative rule files (contacts.rules, "
                    "targets.rules, ...; each file found there replaces the shipped one)")
@@ -523,7 +527,9 @@ def register_fit(sub, parent) -> None:
 
     p = fit_sub.add_parser("epg", parents=[parent],
                            help="tune consonant targets against a natural EPG pattern (paper section 6)")
-    p.add_argument("--phones", default="t,d,n,s,l,k", help="comma-separated consonants (default t,d,n,s,l,k)")
+    p.add_argument("--phones", default="t,d,n,s,l,k",
+                   help="comma-separated consonants (default t,d,n,s,l,k); over all contexts also the names of "
+                        "context blocks of targets.rules ('phone t / [vowel back] _ as t-after-back')")
     p.add_argument("--reference", metavar="FILE", default=None,
                    help="natural EPG patterns (default ../shared/reference/epg_mocha_msak0.tsv beside the repo)")
     p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
@@ -531,7 +537,7 @@ def register_fit(sub, parent) -> None:
                    help="tune at the midpoint of the one /VCV/ unit with this vowel (the paper's search) "
                         "instead of over every context of the contact-class battery (the default)")
     p.add_argument("--vowels", metavar="V,V", default=None,
-                   help="over all contexts: only the /VCV/ contexts with these long vowels (a quicker look)")
+                   help="over all contexts: only the /VCV/ contexts with these long vowels and /aCa/ (a quicker look)")
     p.add_argument("--no-classes", action="store_true",
                    help="minimise the electrode error alone, without keeping each phone's contact class")
     p.add_argument("--no-seek", action="store_true",
@@ -539,7 +545,8 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--rounds", type=ascii_integer, default=1,
                    help="repeat the +-0.4 search around the previous result up to N times (default 1, the paper's)")
     p.add_argument("--quick", action="store_true",
-                   help="a lighter search (3 values per parameter from step 0.4 down to 0.05) for quick looks")
+                   help="a lighter search for quick looks (the /VCV/ search: steps 0.4 down to 0.05; over all "
+                        "contexts: the first two steps and a tenth of the seeded candidates)")
     p.add_argument("--write", action="store_true", help="write the tuned targets into the target rule file "
                    "(--rules DIR's targets.rules when it has one, else the shipped one)")
     add_rules_argument(p)

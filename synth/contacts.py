@@ -379,6 +379,8 @@ class PhoneCheck:
     """Where the first closed frame lies in the interval (fraction), ``None`` without closure."""
     worst: np.ndarray | None = None
     """The contacts [shape=(62,)] of the first failing frame (else of the window's middle frame)."""
+    middle: np.ndarray | None = None
+    """The contacts [shape=(62,)] of the frame nearest the middle of the interval."""
 
     @property
     def held(self) -> bool:
@@ -430,8 +432,10 @@ def check_timeline(timeline, times_s: np.ndarray, contacts: np.ndarray, grid: Gr
         closed = interval[closure[interval]]
         first = None if closed.size == 0 else float((times_s[closed[0]] - p.start) / max(p.end - p.start, 1e-9))
         shown = failing[0] if failing.size else frames[len(frames) // 2]
+        middle = int(np.argmin(np.abs(times_s - 0.5 * (p.start + p.end))))
         checks.append(PhoneCheck(i, p.phone, p.start, p.end, rule, frames, failing, int(closed.size),
-                                 int(interval.size), first, np.asarray(contacts[shown], dtype=bool)))
+                                 int(interval.size), first, np.asarray(contacts[shown], dtype=bool),
+                                 np.asarray(contacts[middle], dtype=bool)))
     return checks
 
 
@@ -609,6 +613,40 @@ def battery_table(rows: list[BatteryRow], *, failures_only: bool = False) -> str
     return "\n".join(lines) + "\n"
 
 
+def electrode_errors(rows: list[BatteryRow], natural: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:
+    """Per phone with a natural pattern ``natural`` {phone: [shape=(62,)] bool}: the electrode error
+    (missing + false contacts, count of 62) at its midpoint in /aCa/ and its mean over the /VCV/
+    contexts (NaN without such a context), at normal rate, in the order the phones come."""
+    found: dict[str, tuple[list, list]] = {}
+    for row in rows:
+        phone = row.check.phone
+        if phone not in natural or row.rate != 1.0 or row.check.middle is None:
+            continue
+        vowels = row.context.split(".")
+        if len(vowels) != 2 or not vowels[1].startswith(phone):
+            continue            # /VCV/ labels are 'V1.CV2'
+        error = int((row.check.middle != natural[phone]).sum())
+        anchor, vcv = found.setdefault(phone, ([], []))
+        vcv.append(error)
+        if vowels[0] == ANCHOR_VOWEL and vowels[1] == phone + ANCHOR_VOWEL:
+            anchor.append(error)
+    return {p: (float(np.mean(a)) if a else float("nan"), float(np.mean(v))) for p, (a, v) in found.items()}
+
+
+def errors_table(errors: dict[str, tuple[float, float]]) -> str:
+    """The electrode error per phone (% of 62) in /aCa/ and over the /VCV/ contexts, and the mean /aCa/ error."""
+    lines = ["electrode error against the natural pattern at the midpoint (% of 62 electrodes, rate 1)",
+             f"{'phone':<6}{'/aCa/':>8}{'/VCV/':>8}"]
+    for phone, (anchor, vcv) in errors.items():
+        shown = "-" if np.isnan(anchor) else f"{100 * anchor / 62:.1f}"
+        lines.append(f"{phone:<6}{shown:>8}{100 * vcv / 62:>8.1f}")
+    anchored = [a for a, _ in errors.values() if not np.isnan(a)]
+    if anchored:
+        lines.append(f"mean /aCa/ error {100 * float(np.mean(anchored)) / 62:.1f} % "
+                     f"({' '.join(p for p, (a, _) in errors.items() if not np.isnan(a))})")
+    return "\n".join(lines) + "\n"
+
+
 def run_contacts_command(args, rule_set=None) -> int:
     """``intraoral contacts``: run the battery and print the table; exit 1 when a class fails.
     ``rule_set`` (a :class:`rules.ruleset.RuleSet`) times and moves the phones; the contact classes
@@ -620,6 +658,12 @@ def run_contacts_command(args, rule_set=None) -> int:
 
     rates = tuple(check_rate(r) for r in (args.rate or list(RATES)))
     model = load_model(args.model) if getattr(args, "model", None) else load_model()
+    natural = None
+    if getattr(args, "errors", False):      # a bad reference fails before the battery runs
+        from synth.tuning import CONTACT_THRESHOLD, DEFAULT_REFERENCE, read_reference
+
+        reference = Path(args.reference) if getattr(args, "reference", None) else DEFAULT_REFERENCE
+        natural = {p: v >= CONTACT_THRESHOLD for p, v in read_reference(reference, Grid.of_model(model)).items()}
     contexts = context_battery()
     if args.phones:
         wanted = [p.strip() for p in args.phones.split(",") if p.strip()]
@@ -638,5 +682,8 @@ def run_contacts_command(args, rule_set=None) -> int:
                        trajectories_for=lambda timeline: build_trajectories(timeline, rules=rule_set))
     if args.phones:
         rows = [r for r in rows if r.check.phone in wanted or r.check.phone.rstrip("ː") in wanted]
-    sys.stdout.write(battery_table(rows, failures_only=args.failures))
+    text = battery_table(rows, failures_only=args.failures)
+    if natural is not None:
+        text += "\n" + errors_table(electrode_errors(rows, natural))
+    sys.stdout.write(text)
     return 0 if all(r.check.held for r in rows) else 1

@@ -339,9 +339,13 @@ def _standing(scores: CandidateScores, k: int = 0) -> tuple:
 
 
 def _ranking(candidates: np.ndarray, scores: CandidateScores) -> np.ndarray:
-    """Candidate indices best first: failing frames, violations, electrode error, distance from the start."""
+    """Candidate indices best first: failing frames, violations, the /aCa/ electrode error (the
+    reported figure), the mean /VCV/ error, the distance from the start."""
+    m = len(candidates)
     distance = np.linalg.norm(candidates, axis=1)
-    return np.lexsort((distance, np.round(scores.error, 3), scores.violations, scores.failing))
+    anchor = np.zeros(m) if scores.anchor_error is None else np.round(scores.anchor_error, 3)
+    vcv = np.zeros(m) if scores.vcv_error is None else np.round(scores.vcv_error, 3)
+    return np.lexsort((distance, vcv, anchor, scores.violations, scores.failing))
 
 
 def _refine(phone, problem, best, evaluate, grid, natural, low, high, levels, rounds, progress):
@@ -372,14 +376,15 @@ EXPLORE_SAMPLES = 20000
 """Seeded random target changes screened by :func:`_explore`."""
 
 
-def _explore(problem: ContextProblem, evaluate, grid, natural: np.ndarray | None, low: np.ndarray, high: np.ndarray,
-             samples: int, seed: int = 0, keep: tuple[int, int] = (2000, 200)) -> tuple[np.ndarray | None, int]:
+def _explore(problem: ContextProblem, evaluate, grid, natural, low: np.ndarray, high: np.ndarray,
+             samples: int, seed: int = 0, keep: tuple[int, int] = (4000, 800),
+             seeds: int = 3) -> tuple[list[np.ndarray], int]:
     """A global look before the local search (which only sees +-0.375 around its start): ``samples``
     seeded uniform target changes inside the bounds, screened in stages on few frames each — the /aCa/
-    midpoint (its class and electrode error), then every occurrence's midpoint (classes, error) —
-    before the best ``keep[1]`` are scored on every frame. Returns the best change by the full
-    ranking (or ``None`` when no candidate keeps the class at the screened midpoints) and the
-    number of frames evaluated."""
+    midpoint (its class and electrode error; the best ``keep[0]``), then every occurrence's midpoint
+    (classes, error; the best ``keep[1]``) — before those are scored on every frame. Returns the
+    best ``seeds`` changes by the full ranking (none when no candidate keeps the /aCa/ class) and
+    the number of frames evaluated."""
     patterns = dict(zip(map(id, problem.occurrences), natural_patterns(problem, natural)))
     rng = np.random.default_rng(seed)
     span = np.where(problem.tuned, high - low, 0.0)
@@ -410,13 +415,13 @@ def _explore(problem: ContextProblem, evaluate, grid, natural: np.ndarray | None
         order = np.lexsort((error, failing))[:keep[0]]
         deltas = deltas[order[failing[order] == 0]]
         if not len(deltas):
-            return None, evaluated
+            return [], evaluated
     failing, error, n = midpoint_scores(deltas, problem.occurrences)
     evaluated += n
     deltas = deltas[np.lexsort((error, failing))[:keep[1]]]
     scores = score_candidates(problem, deltas, evaluate, grid, natural)
     evaluated += len(deltas) * problem.base.shape[0]
-    return deltas[_ranking(deltas, scores)[0]], evaluated
+    return [deltas[k] for k in _ranking(deltas, scores)[:seeds]], evaluated
 
 
 @dataclass
@@ -443,8 +448,9 @@ def tune_over_contexts(phone: str, *, model=None, natural: np.ndarray | None = N
     contexts; ``rounds`` repeats the shrinking steps around the result while it moves. When the start
     fails some frames and ``seek`` is on, the search may start instead from the class-keeping
     articulation nearest the phone's mean midpoint (:func:`_seek_class`), if that fails fewer. With
-    ``explore`` on, the local search also runs from the best of ``explore_samples`` seeded random
-    changes (:func:`_explore`; ``seed`` makes it the same every run), and the better result wins."""
+    ``explore`` on (and the start failing frames or having an /aCa/ error), the local search also runs
+    from the best of ``explore_samples`` seeded random changes (:func:`_explore`; ``seed`` makes it
+    the same every run), and the best result wins."""
     from synth.contacts import Grid
     from synth.model import load_model
     from synth.tuning import model_evaluator
@@ -488,13 +494,14 @@ def tune_over_contexts(phone: str, *, model=None, natural: np.ndarray | None = N
                     progress(f"  /{phone}/ re-centred on a class-keeping articulation: failing "
                              f"{scores.failing[1]} frames (from {scores.failing[0]})")
     starts = [best]
-    if explore:
+    # a global look pays off when the start fails frames or there is an /aCa/ error to lower
+    if explore and (before[0] > 0 or not np.isnan(before[3])):
         found, checked = _explore(problem, evaluate, grid, natural, low, high, explore_samples, seed=seed)
         evaluations += checked
-        if found is not None:
-            starts.append(found)
-            if progress:
-                progress(f"  /{phone}/ explored {checked} seeded candidates; refining from the best too")
+        starts += found
+        if found and progress:
+            progress(f"  /{phone}/ explored {explore_samples} seeded candidates ({checked} frames); refining "
+                     f"from the best {len(found)} too")
     finishes = []
     for start in starts:
         refined, checked = _refine(phone, problem, start, evaluate, grid, natural, low, high, levels, rounds,
@@ -566,7 +573,9 @@ def run_context_tuning(args, phones: list[str], natural: dict, model) -> int:
 
     from synth.contacts import LONG_VOWELS, context_battery
 
-    levels = CONTEXT_LEVELS[:2] if getattr(args, "quick", False) else CONTEXT_LEVELS
+    quick = getattr(args, "quick", False)
+    levels = CONTEXT_LEVELS[:2] if quick else CONTEXT_LEVELS
+    explore_samples = EXPLORE_SAMPLES // 10 if quick else EXPLORE_SAMPLES
     contexts = None
     if getattr(args, "vowels", None):
         from synth.phoneset import is_phone
@@ -575,7 +584,7 @@ def run_context_tuning(args, phones: list[str], natural: dict, model) -> int:
         for v in vowels:
             if not is_phone(v) or v not in LONG_VOWELS:
                 raise IntraoralError(f"--vowels: {v!r} is not one of the long vowels {' '.join(LONG_VOWELS)}")
-        contexts = context_battery(vowels=vowels, asymmetric=(), words=(), anchor=None)
+        contexts = context_battery(vowels=vowels, asymmetric=(), words=())   # and /aCa/, the reported error
     from rules.loader import load_target_rules, rewrite_targets
     from rules.ruleset import resolve
 
@@ -594,7 +603,7 @@ def run_context_tuning(args, phones: list[str], natural: dict, model) -> int:
         patterns = {p: v >= CONTACT_THRESHOLD for p, v in natural.items()
                     if p in {o.phone for o in problem.occurrences}}
         result = tune_over_contexts(phone, model=model, levels=levels, rounds=max(1, args.rounds), problem=problem,
-                                    natural=patterns or None,
+                                    natural=patterns or None, explore_samples=explore_samples,
                                     progress=None if quiet else (lambda text: print(text, file=sys.stderr)))
         results.append(result)
         if args.write:

@@ -124,7 +124,6 @@ def test_battery_covers_every_consonant_vowel_pair_rate_and_cluster(battery):
     assert set(LONG_VOWELS) <= phones and "ʈ" in {r.check.phone for r in battery if r.context == "karta"}
 
 
-@pytest.mark.xfail(reason="the vowel targets refitted for formants (fit formants, b0746f5) moved the vowel contexts the contact classes were tuned in; fit epg must be rerun over the contexts with them", strict=False)
 def test_every_class_holds_in_every_context(battery):
     table = battery_table(battery)
     print(table)
@@ -153,7 +152,6 @@ def test_long_l_of_alla_illa_ulla_through_the_front_end():
     assert len(rows) == 4 and all(r.check.held for r in rows), battery_table(rows)
 
 
-@pytest.mark.xfail(reason="the vowel targets refitted for formants (fit formants, b0746f5) moved the vowel contexts the contact classes were tuned in; fit epg must be rerun over the contexts with them", strict=False)
 @pytest.mark.parametrize("text, stop", [("aka", "k"), ("iki", "k"), ("uku", "k"), ("ata", "t")])
 def test_stop_is_closed_from_a_fifth_of_its_interval_to_its_release(text, stop):
     """Through the front end and timing as a user gets them, at rates 1 and 1.5 (the issue: /t/ in
@@ -171,7 +169,6 @@ def test_stop_is_closed_from_a_fifth_of_its_interval_to_its_release(text, stop):
         assert check.closure_frames >= len(check.frames)
 
 
-@pytest.mark.xfail(reason="the vowel targets refitted for formants (fit formants, b0746f5) moved the vowel contexts the contact classes were tuned in; fit epg must be rerun over the contexts with them", strict=False)
 def test_velar_closure_moves_forward_next_to_front_vowels(battery):
     """Liker & Gibbon (2008): furthest forward in /iki/, back in /ɑkɑ/ and /uku/."""
     from synth.contacts import closed_rows
@@ -198,3 +195,34 @@ def test_cli_contacts_prints_the_table_and_exit_status(tmp_path):
     assert done.returncode == 1 and "0 of 13 phone checks hold" in done.stdout
     bad = run_cli("contacts", "--phones", "q")
     assert bad.returncode == 2 and bad.stderr.strip() == "intraoral: error: --phones: unknown phone 'q'"
+
+
+def test_electrode_errors_take_the_midpoints_of_aca_and_the_vcv_contexts_at_normal_rate():
+    from synth.contacts import BatteryRow, PhoneCheck, electrode_errors, errors_table
+
+    rule = load_contact_rules().context_free("l")
+    natural = {"l": np.zeros(62, dtype=bool)}
+
+    def row(context, rate, touched, phone="l"):
+        middle = np.zeros(62, dtype=bool)
+        middle[:touched] = True
+        check = PhoneCheck(0, phone, 0.0, 0.1, rule, np.array([5]), np.array([], int), 0, 10, None, middle, middle)
+        return BatteryRow(context, rate, check)
+
+    rows = [row("a.la", 1.0, 3), row("iː.liː", 1.0, 5), row("iː.lɑː", 1.0, 7), row("a.la", 1.5, 60),
+            row("kl", 1.0, 60), row("iː.liː", 1.0, 60, phone="iː")]
+    errors = electrode_errors(rows, natural)
+    assert errors == {"l": (3.0, 5.0)}
+    text = errors_table(errors)
+    assert text.splitlines()[-2].split() == ["l", "4.8", "8.1"] and "mean /aCa/ error 4.8 % (l)" in text
+
+
+def test_cli_contacts_reports_the_electrode_error_per_phone(shared_dir):
+    done = run_cli("contacts", "--phones", "l", "--rate", "1", "--errors", "--failures")
+    assert "electrode error against the natural pattern" in done.stdout
+    section = done.stdout.split("electrode error against the natural pattern")[1].splitlines()
+    line = next(line for line in section if line.startswith("l "))
+    anchor, vcv = (float(v) for v in line.split()[1:])
+    assert 0 <= anchor <= 100 and 0 <= vcv <= 100 and f"mean /aCa/ error {anchor:.1f} % (l)" in done.stdout
+    bad = run_cli("contacts", "--phones", "l", "--rate", "1", "--errors", "--reference", "nowhere.tsv")
+    assert bad.returncode == 2 and "nowhere.tsv: no such reference EPG file" in bad.stderr

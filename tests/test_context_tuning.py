@@ -61,9 +61,39 @@ def test_search_reduces_the_failing_frames_of_a_broken_articulation():
     broken = text[:tt] + "  TT   0.55          resist 0.90" + text[end:]
     contexts = context_battery(consonants=("l",), vowels=("ɑː", "iː"), asymmetric=(), words=())
     problem = build_problem("l", contexts=contexts, rates=(1.0,), targets=parse_target_rules(rules.path, broken))
-    result = tune_over_contexts("l", problem=problem, levels=((3, 0.2),), rounds=1)
+    result = tune_over_contexts("l", problem=problem, levels=((3, 0.2),), rounds=1, explore_samples=400)
     assert result.before[0] > 0 and result.after[0] < result.before[0]
     assert result.tuned["TT"][0] > 0.55                                  # the tip went back up
+    again = tune_over_contexts("l", problem=problem, levels=((3, 0.2),), rounds=1, explore_samples=400)
+    assert again.tuned == result.tuned                                   # seeded: the same every run
+
+
+def test_a_context_block_is_tuned_over_the_contexts_it_applies_in():
+    """``phone k,ɡ,ŋ / [back rounded] _ as NAME`` moves /k/ after oː only: its problem holds only
+    that context and only the parameters the block sets; the plain block keeps /iː k iː/."""
+    contexts = context_battery(consonants=("k",), vowels=("iː", "oː"), asymmetric=(), words=(), anchor=None)
+    block = build_problem("velar-after-back-rounded", contexts=contexts, rates=(1.0,))
+    assert {o.context for o in block.occurrences} == {"oː.koː"}
+    assert {o.phone for o in block.occurrences} == {"k"}
+    assert sorted(block.targets) == ["TD", "TT"] and block.tuned.tolist() == [False, False, True, True, False, False]
+    plain = build_problem("k", contexts=contexts, rates=(1.0,))
+    assert "iː.kiː" in {o.context for o in plain.occurrences}
+    with pytest.raises(Exception, match="no block 'phone nosuch' of its own and no block '... as nosuch'"):
+        build_problem("nosuch", contexts=contexts, rates=(1.0,))
+
+
+def test_report_gives_the_aca_error_per_phone_and_its_mean():
+    from synth.context_tuning import ContextTuning, context_report
+
+    nan = float("nan")
+    results = [ContextTuning("t", {"TT": (0.8, None)}, {"TT": (0.9, None)}, (0, 0, 3.0, 4.0, 10.0), (0, 0, 2.0, 2.0, 9.0), 1),
+               ContextTuning("ɡ", {"TT": (0.1, None)}, {"TT": (0.1, None)}, (2, 5, 0.0, nan, nan), (0, 0, 0.0, nan, nan), 1)]
+    text = context_report(results)
+    t_line = next(line for line in text.splitlines() if line.startswith("t "))
+    assert t_line.split() == ["t", "0", "0", "6.5", "16.1", "|", "0", "0", "3.2", "14.5"]
+    g_line = next(line for line in text.splitlines() if line.startswith("ɡ "))
+    assert g_line.split() == ["ɡ", "2", "5", "-", "-", "|", "0", "0", "-", "-"]
+    assert "mean /aCa/ error of t: 6.5 % before, 3.2 % after" in text
 
 
 def test_cli_fit_epg_over_contexts_reports_and_writes(tmp_path, monkeypatch):
@@ -82,3 +112,24 @@ def test_cli_fit_epg_over_contexts_reports_and_writes(tmp_path, monkeypatch):
     assert all(block < i <= block + 4 for i in changed)
     bad = run_cli("fit", "epg", "--phones", "r", "--vowels", "a")
     assert bad.returncode == 2 and "--vowels: 'a' is not one of the long vowels" in bad.stderr
+    unknown = run_cli("fit", "epg", "--phones", "nosuch")
+    assert unknown.returncode == 2 and unknown.stderr.strip() == (
+        "intraoral: error: --phones: unknown phone 'nosuch' (nor a target block's name)")
+
+
+def test_cli_fit_epg_tunes_and_rewrites_a_context_block_by_its_name(tmp_path):
+    from rules import rule_file
+
+    folder = tmp_path / "rules"
+    folder.mkdir()
+    original = rule_file("targets.rules").read_text(encoding="utf-8")
+    (folder / "targets.rules").write_text(original, encoding="utf-8")
+    done = run_cli("fit", "epg", "--phones", "velar-after-back-rounded", "--vowels", "oː", "--quick", "--write",
+                   "-q", "--rules", str(folder))
+    assert done.returncode == 0, done.stderr
+    assert any(line.startswith("velar-after-back-rounded ") for line in done.stdout.splitlines())
+    lines = original.splitlines()
+    block = next(i for i, line in enumerate(lines) if line.endswith("as velar-after-back-rounded"))
+    rewritten = (folder / "targets.rules").read_text(encoding="utf-8").splitlines()
+    changed = [i for i, (a, b) in enumerate(zip(lines, rewritten)) if a != b]
+    assert len(rewritten) == len(lines) and all(block < i <= block + 3 for i in changed)
