@@ -529,7 +529,7 @@ def register_fit(sub, parent) -> None:
                            help="tune consonant targets against a natural EPG pattern (paper section 6)")
     p.add_argument("--phones", default="t,d,n,s,l,k",
                    help="comma-separated consonants (default t,d,n,s,l,k); over all contexts also the names of "
-                        "context blocks of targets.rules ('phone t / [vowel back] _ as t-after-back')")
+                        "context blocks of targets.rules ('phone d / [vowel back] _ as d-after-back')")
     p.add_argument("--reference", metavar="FILE", default=None,
                    help="natural EPG patterns (default ../shared/reference/epg_mocha_msak0.tsv beside the repo)")
     p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")

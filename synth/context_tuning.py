@@ -374,14 +374,19 @@ def _refine(phone, problem, best, evaluate, grid, natural, low, high, levels, ro
 
 EXPLORE_SAMPLES = 20000
 """Seeded random target changes screened by :func:`_explore`."""
+ANCHOR_STEPS = (0.15, 0.08, 0.04, 0.02)
+"""Spreads (standard deviation of the target change) of the steps towards the /aCa/ floor."""
+ANCHOR_SEEDS = 12
+ANCHOR_SAMPLES = 3000
 
 
 def _explore(problem: ContextProblem, evaluate, grid, natural, low: np.ndarray, high: np.ndarray,
              samples: int, seed: int = 0, keep: tuple[int, int] = (4000, 800),
-             seeds: int = 3) -> tuple[list[np.ndarray], int]:
+             seeds: int = 2) -> tuple[list[np.ndarray], int]:
     """A global look before the local search (which only sees +-0.375 around its start): ``samples``
     seeded uniform target changes inside the bounds, screened in stages on few frames each — the /aCa/
-    midpoint (its class and electrode error; the best ``keep[0]``), then every occurrence's midpoint
+    midpoint (its class and electrode error, with seeded steps of :data:`ANCHOR_STEPS` round the
+    best :data:`ANCHOR_SEEDS` towards the lowest error there; the best ``keep[0]`` of all), then every occurrence's midpoint
     (classes, error; the best ``keep[1]``) — before those are scored on every frame. Returns the
     best ``seeds`` changes by the full ranking (none when no candidate keeps the /aCa/ class) and
     the number of frames evaluated."""
@@ -412,6 +417,23 @@ def _explore(problem: ContextProblem, evaluate, grid, natural, low: np.ndarray, 
     if anchors and patterns[id(anchors[0])] is not None:
         failing, error, n = midpoint_scores(deltas, anchors)
         evaluated += n
+        # then down to the /aCa/ floor: seeded steps round the best, on the /aCa/ midpoint alone
+        pool, pool_failing, pool_error = [deltas], [failing], [error]
+        for step in ANCHOR_STEPS:
+            order = np.lexsort((error, failing))[:ANCHOR_SEEDS]
+            centres = deltas[order]
+            deltas = centres[rng.integers(0, len(centres), ANCHOR_SAMPLES)] + \
+                rng.normal(0.0, step, (ANCHOR_SAMPLES, len(PARAMETERS)))
+            deltas = np.where(problem.tuned, np.clip(deltas, low, high), 0.0)
+            deltas = np.concatenate([centres, deltas])
+            failing, error, n = midpoint_scores(deltas, anchors)
+            evaluated += n
+            pool.append(deltas)
+            pool_failing.append(failing)
+            pool_error.append(error)
+        deltas, failing, error = (np.concatenate(x) for x in (pool, pool_failing, pool_error))
+        deltas, unique = np.unique(np.round(deltas, 6), axis=0, return_index=True)
+        failing, error = failing[unique], error[unique]
         order = np.lexsort((error, failing))[:keep[0]]
         deltas = deltas[order[failing[order] == 0]]
         if not len(deltas):

@@ -69,15 +69,16 @@ def test_search_reduces_the_failing_frames_of_a_broken_articulation():
 
 
 def test_a_context_block_is_tuned_over_the_contexts_it_applies_in():
-    """``phone k,ɡ,ŋ / [back rounded] _ as NAME`` moves /k/ after oː only: its problem holds only
-    that context and only the parameters the block sets; the plain block keeps /iː k iː/."""
-    contexts = context_battery(consonants=("k",), vowels=("iː", "oː"), asymmetric=(), words=(), anchor=None)
-    block = build_problem("velar-after-back-rounded", contexts=contexts, rates=(1.0,))
-    assert {o.context for o in block.occurrences} == {"oː.koː"}
-    assert {o.phone for o in block.occurrences} == {"k"}
-    assert sorted(block.targets) == ["TD", "TT"] and block.tuned.tolist() == [False, False, True, True, False, False]
-    plain = build_problem("k", contexts=contexts, rates=(1.0,))
-    assert "iː.kiː" in {o.context for o in plain.occurrences}
+    """``phone d / [vowel back] _ as d-after-back`` moves /d/ after back vowels only, the front block
+    /d/ after front vowels, and the plain block the rest (/aCa/ here)."""
+    contexts = context_battery(consonants=("d",), vowels=("iː", "oː"), asymmetric=(), words=())
+    after_back = build_problem("d-after-back", contexts=contexts, rates=(1.0,))
+    assert {o.context for o in after_back.occurrences} == {"oː.doː"}
+    assert {o.phone for o in after_back.occurrences} == {"d"} and after_back.tuned.all()
+    after_front = build_problem("d-after-front", contexts=contexts, rates=(1.0,))
+    assert {o.context for o in after_front.occurrences} == {"iː.diː"}
+    plain = build_problem("d", contexts=contexts, rates=(1.0,))
+    assert {o.context for o in plain.occurrences} == {"a.da"} and all(o.anchor for o in plain.occurrences)
     with pytest.raises(Exception, match="no block 'phone nosuch' of its own and no block '... as nosuch'"):
         build_problem("nosuch", contexts=contexts, rates=(1.0,))
 
@@ -124,12 +125,12 @@ def test_cli_fit_epg_tunes_and_rewrites_a_context_block_by_its_name(tmp_path):
     folder.mkdir()
     original = rule_file("targets.rules").read_text(encoding="utf-8")
     (folder / "targets.rules").write_text(original, encoding="utf-8")
-    done = run_cli("fit", "epg", "--phones", "velar-after-back-rounded", "--vowels", "oː", "--quick", "--write",
+    done = run_cli("fit", "epg", "--phones", "d-after-back", "--vowels", "oː", "--quick", "--write",
                    "-q", "--rules", str(folder))
     assert done.returncode == 0, done.stderr
-    assert any(line.startswith("velar-after-back-rounded ") for line in done.stdout.splitlines())
+    assert any(line.startswith("d-after-back ") for line in done.stdout.splitlines())
     lines = original.splitlines()
-    block = next(i for i, line in enumerate(lines) if line.endswith("as velar-after-back-rounded"))
+    block = next(i for i, line in enumerate(lines) if line.endswith("as d-after-back"))
     rewritten = (folder / "targets.rules").read_text(encoding="utf-8").splitlines()
     changed = [i for i, (a, b) in enumerate(zip(lines, rewritten)) if a != b]
-    assert len(rewritten) == len(lines) and all(block < i <= block + 3 for i in changed)
+    assert len(rewritten) == len(lines) and all(block < i <= block + 6 for i in changed)
