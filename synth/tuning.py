@@ -620,6 +620,10 @@ def reachable_midpoints(phones: list[str], vowel: str = "a", rules=None) -> tupl
                     changes[p][q] = (round(onset + move, 3), None if offset is None else round(offset + move, 3))
             bounds.append(vcv_midpoints(phones, vowel, rules.with_targets(changes)))
     low, high = np.minimum(bounds[0], bounds[1]), np.maximum(bounds[0], bounds[1])
+    # targets tuned over all contexts may lie outside the safe bounds (their knots stay inside [-1, 1]
+    # in the contexts of the class battery): today's midpoints are reachable all the same
+    today = vcv_midpoints(phones, vowel, rules)
+    low, high = np.minimum(low, today), np.maximum(high, today)
     return np.maximum(low, -TRACK_LIMIT), np.minimum(high, TRACK_LIMIT)
 
 
