@@ -585,63 +585,57 @@ def _standing_json(standing: tuple) -> dict:
     return {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in zip(names, standing)}
 
 
-def run_context_tuning(args, phones: list[str], natural: dict, model) -> int:
-    """``intraoral fit epg`` over all contexts: tune each phone in turn (the next one sees the
-    previous one's written targets when ``--write``), print the report."""
-    import json
-    import sys
-
-    from synth.tuning import CONTACT_THRESHOLD
+def tune_over_battery(phones: list[str], natural: dict, model, *, vowels=None, rules=None, rounds: int = 1,
+                      quick: bool = False, write: bool = False, progress=None):
+    """``intraoral fit epg`` over all contexts: tune each phone (or named context block) in turn (the
+    next one sees the previous one's written targets when ``write``); returns the
+    :class:`synth.tuning.TuningReport`. ``natural`` {phone: reference probabilities [shape=(62,)]};
+    ``vowels``: only the /VCV/ contexts of these long vowels (and /aCa/); ``rules`` a RuleSet
+    (``None``: shipped), whose ``targets.rules`` ``write`` rewrites; ``progress(line)`` hears what is
+    being tuned."""
+    from synth.tuning import CONTACT_THRESHOLD, TuningReport
 
     from synth.contacts import LONG_VOWELS, context_battery
 
-    quick = getattr(args, "quick", False)
     levels = CONTEXT_LEVELS[:2] if quick else CONTEXT_LEVELS
     explore_samples = EXPLORE_SAMPLES // 10 if quick else EXPLORE_SAMPLES
     contexts = None
-    if getattr(args, "vowels", None):
+    if vowels:
         from synth.phoneset import is_phone
 
-        vowels = [v.strip() for v in args.vowels.split(",") if v.strip()]
         for v in vowels:
             if not is_phone(v) or v not in LONG_VOWELS:
                 raise IntraoralError(f"--vowels: {v!r} is not one of the long vowels {' '.join(LONG_VOWELS)}")
-        contexts = context_battery(vowels=vowels, asymmetric=(), words=())   # and /aCa/, the reported error
+        contexts = context_battery(vowels=list(vowels), asymmetric=(), words=())   # and /aCa/, the reported error
     from rules.loader import load_target_rules, rewrite_targets
     from rules.ruleset import resolve
 
-    rule_set = resolve(getattr(args, "rule_set", None))     # the RuleSet of --rules DIR (None: shipped)
+    rule_set = resolve(rules)
     target_path = rule_set.paths["targets.rules"]
-    quiet = getattr(args, "quiet", False)
     results = []
     for phone in phones:
-        if not quiet:
-            print(f"tuning /{phone}/ over all contexts ...", file=sys.stderr)
+        if progress is not None:
+            progress(f"tuning /{phone}/ over all contexts ...")
         from synth.ema import parameter_ranges
 
-        targets = load_target_rules(target_path) if args.write else rule_set.targets
+        targets = load_target_rules(target_path) if write else rule_set.targets
         problem = build_problem(phone, contexts=contexts, targets=targets, rule_set=rule_set,
                                 ranges=parameter_ranges(model))
         patterns = {p: v >= CONTACT_THRESHOLD for p, v in natural.items()
                     if p in {o.phone for o in problem.occurrences}}
-        result = tune_over_contexts(phone, model=model, levels=levels, rounds=max(1, args.rounds), problem=problem,
+        result = tune_over_contexts(phone, model=model, levels=levels, rounds=max(1, rounds), problem=problem,
                                     natural=patterns or None, explore_samples=explore_samples,
-                                    progress=None if quiet else (lambda text: print(text, file=sys.stderr)))
+                                    progress=progress)
         results.append(result)
-        if args.write:
+        if write:
             rewrite_targets(target_path, {phone: {name: (float(a), None if b is None else float(b))
                                                   for name, (a, b) in result.tuned.items()}})
     text = context_report(results)
-    if args.write:
+    if write:
         text += f"\nwrote the tuned targets of {', '.join(phones)} to {target_path}\n"
-    sys.stdout.write(text)
-    if args.output:
-        from synth.atomic import write_text_atomic
-
-        data = {"parameters": list(PARAMETERS), "phones": [
-            {"phone": r.phone, "start": {k: list(v) for k, v in r.start.items()},
-             "tuned": {k: list(v) for k, v in r.tuned.items()},
-             "before": _standing_json(r.before), "after": _standing_json(r.after),
-             "evaluations": r.evaluations} for r in results]}
-        write_text_atomic(args.output, json.dumps(data, ensure_ascii=False, indent=1) + "\n")
-    return 0
+    data = {"parameters": list(PARAMETERS), "phones": [
+        {"phone": r.phone, "start": {k: list(v) for k, v in r.start.items()},
+         "tuned": {k: list(v) for k, v in r.tuned.items()},
+         "before": _standing_json(r.before), "after": _standing_json(r.after),
+         "evaluations": r.evaluations} for r in results]}
+    return TuningReport(text, data)
