@@ -618,6 +618,10 @@ def reachable_midpoints(phones: list[str], vowel: str = "a", rules=None) -> tupl
                     changes[p][q] = (round(onset + move, 3), None if offset is None else round(offset + move, 3))
             bounds.append(vcv_midpoints(phones, vowel, rules.with_targets(changes)))
     low, high = np.minimum(bounds[0], bounds[1]), np.maximum(bounds[0], bounds[1])
+    # targets tuned over all contexts may lie outside the safe bounds (their knots stay inside [-1, 1]
+    # in the contexts of the class battery): today's midpoints are reachable all the same
+    today = vcv_midpoints(phones, vowel, rules)
+    low, high = np.minimum(low, today), np.maximum(high, today)
     return np.maximum(low, -TRACK_LIMIT), np.minimum(high, TRACK_LIMIT)
 
 
@@ -652,9 +656,14 @@ def tune_epg(phones: Sequence[str], *, vowel: str | None = None, vowels: Sequenc
     phones = list(phones)
     if not phones:
         raise IntraoralError("--phones: expected a comma-separated list of consonants, e.g. t,d,n,s,l,k")
+    blocks = set()
+    if vowel is None:      # over all contexts a context block (phone d / [vowel back] _ as NAME) can be tuned too
+        from rules.ruleset import resolve
+
+        blocks = {b.ref.name for b in resolve(rules).targets.blocks if b.ref.name}
     for p in phones:
-        if not is_phone(p):
-            raise IntraoralError(f"--phones: unknown phone {p!r}")
+        if not is_phone(p) and p not in blocks:
+            raise IntraoralError(f"--phones: unknown phone {p!r}" + (" (nor a target block's name)" if blocks else ""))
     if vowel is not None and not is_phone(vowel):
         raise IntraoralError(f"--vowel: unknown phone {vowel!r}")
     if vowel is None and not (keep_classes and seek):
@@ -664,11 +673,11 @@ def tune_epg(phones: Sequence[str], *, vowel: str | None = None, vowels: Sequenc
         model = load_model(model) if model is not None else load_model()
     layout = ElectrodeLayout.of_model(model)
     natural = read_reference(reference_path, layout)
-    absent = [p for p in phones if p not in natural and not has_contact_class(p)]
+    absent = [p for p in phones if p not in blocks and p not in natural and not has_contact_class(p)]
     if absent:
         raise IntraoralError(f"{reference_path}: no reference pattern for {', '.join(absent)} "
                              f"(has {', '.join(sorted(natural))}; without one a phone needs a contact class)")
-    class_only = [p for p in phones if p not in natural]
+    class_only = [p for p in phones if p not in natural and p not in blocks]
     for p in class_only:    # no natural pattern: keep the class with as little contact as possible
         natural[p] = np.zeros(N_ELECTRODES)
     if vowel is None:      # issue 13: the targets over every context of the class battery
