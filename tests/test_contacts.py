@@ -124,7 +124,6 @@ def test_battery_covers_every_consonant_vowel_pair_rate_and_cluster(battery):
     assert set(LONG_VOWELS) <= phones and "ʈ" in {r.check.phone for r in battery if r.context == "karta"}
 
 
-@pytest.mark.xfail(reason="sound refitted every vowel at 14:04 (02ecd2a, /a/ JH 0.80 -> 1.00) after the consonants were tuned against the vowels before (then 1356 of 1356 held); with the new vowels 1327 of 1356 hold (intraoral contacts --failures): fit epg over the contexts must be rerun against them", strict=False)
 def test_every_class_holds_in_every_context(battery):
     table = battery_table(battery)
     print(table)
@@ -170,7 +169,6 @@ def test_stop_is_closed_from_a_fifth_of_its_interval_to_its_release(text, stop):
         assert check.closure_frames >= len(check.frames)
 
 
-@pytest.mark.xfail(reason="sound refitted every vowel at 14:04 (02ecd2a, /a/ JH 0.80 -> 1.00) after the consonants were tuned against the vowels before (then 1356 of 1356 held); with the new vowels 1327 of 1356 hold (intraoral contacts --failures): fit epg over the contexts must be rerun against them", strict=False)
 def test_velar_closure_moves_forward_next_to_front_vowels(battery):
     """Liker & Gibbon (2008): furthest forward in /iki/, back in /ɑkɑ/ and /uku/."""
     from synth.contacts import closed_rows
