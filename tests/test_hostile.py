@@ -291,16 +291,28 @@ def _leftovers(*folders: Path) -> list[str]:
 
 def test_timeout_sigterm_during_synth_leaves_nothing_and_exits_143(tmp_path):
     """`timeout -s TERM 3 intraoral synth PARAGRAPH -o x.mp4` killed synth without a message and
-    left a hidden .x.XXXX.mp4, a frames file in /dev/shm and a copy of libespeak-ng in /tmp."""
+    left a hidden .x.XXXX.mp4, a frames file in /dev/shm and a copy of libespeak-ng in /tmp. The
+    signal is sent as timeout sends it (to synth alone) once the render says it paused mid-video,
+    not after a fixed 3 s, which a loaded machine may not even reach the render in."""
+    import signal
+
     private_tmp, out_dir = tmp_path / "tmp", tmp_path / "out"
     private_tmp.mkdir()
     out_dir.mkdir()
-    env = dict(os.environ, PYTHONPATH=str(REPO), TMPDIR=str(private_tmp))
-    done = subprocess.run(["timeout", "--preserve-status", "-s", "TERM", "3", sys.executable, "-m", "cli", "synth",
-                           PARAGRAPH, "-o", str(out_dir / "x.mp4")], capture_output=True, text=True, env=env,
-                          timeout=120)
-    assert done.returncode == 143, done.stderr
-    assert done.stderr == "intraoral: terminated by SIGTERM\n"
+    env = dict(os.environ, PYTHONPATH=str(REPO), TMPDIR=str(private_tmp), INTRAORAL_TEST_PAUSE_AFTER_FRAMES="20")
+    child = subprocess.Popen([sys.executable, "-m", "cli", "synth", PARAGRAPH, "-o", str(out_dir / "x.mp4")],
+                             stderr=subprocess.PIPE, text=True, env=env,
+                             preexec_fn=lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL))
+    heard = []
+    for line in child.stderr:
+        heard.append(line)
+        if "paused after frame 20" in line:
+            break
+    assert heard and "paused" in heard[-1], "".join(heard)
+    child.send_signal(signal.SIGTERM)
+    _, err = child.communicate(timeout=120)
+    assert child.returncode == 128 + signal.SIGTERM == 143, err
+    assert err == "intraoral: terminated by SIGTERM\n"
     assert _leftovers(private_tmp, out_dir) == []
 
 
