@@ -31,6 +31,7 @@ import numpy as np
 from synth import phoneset
 from synth.errors import IntraoralError
 from synth.prosody import f0_contour, intensity_offset_db
+from synth.timing import voice_onset_times, with_gaps_as_pauses
 from synth.types import TimedPhone, Timeline
 
 CONTROL_PERIOD_S = 0.005
@@ -316,18 +317,6 @@ def _nearest_vowel(phones: list[str], i: int) -> int | None:
     return None
 
 
-def _unaspirated(symbols: list[str], i: int) -> bool:
-    """A voiceless stop is unaspirated after a voiceless fricative in its cluster ('sk', 'st', 'sp')
-    and before an obstruent ('kt', 'ps'), as in Swedish."""
-    def obstruent(j: int) -> bool:
-        if not 0 <= j < len(symbols) or symbols[j] == phoneset.PAUSE:
-            return False
-        f = phoneset.features(symbols[j])
-        return f.manner in ("stop", "fricative") and f.voicing == "voiceless" and symbols[j] != "h"
-
-    return obstruent(i + 1) or (obstruent(i - 1) and phoneset.features(symbols[i - 1]).manner == "fricative")
-
-
 def _consonant_targets(ac: PhoneAcoustics, symbols: list[str], i: int, table: list, schwa: PhoneAcoustics) -> list[float]:
     """A consonant's F1..F4: its loci pulled ``coart`` of the way towards its vowel's formants."""
     j = _nearest_vowel(symbols, i)
@@ -479,14 +468,10 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
     frame_t = (np.arange(n_frames) * hop + 0.5 * hop) / sample_rate
 
     # gaps between phones (and before the first) are silence, as if they were pauses
-    phones: list[TimedPhone] = []
-    previous_end = 0.0
-    for phone in timeline.phones:
-        if phone.start > previous_end + 1e-3:
-            phones.append(TimedPhone(phoneset.PAUSE, previous_end, phone.start))
-        phones.append(phone)
-        previous_end = max(previous_end, phone.end)
+    phones, _ = with_gaps_as_pauses(timeline.phones)
     symbols = [p.phone for p in phones]
+    # the stops' releases: the same rule the trajectories and contact classes use (synth.timing)
+    vots, unaspirated = voice_onset_times(phones, rules)
     table = [None if s == phoneset.PAUSE else acoustics(rules, s) for s in symbols]
     schwa = rules.phones["ə"]
     keys = _Keyframes()
@@ -510,11 +495,8 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         else:
             targets = _consonant_targets(ac, symbols, i, table, schwa)
         edge = min(g["vowel_transition_ms" if is_vowel else "consonant_transition_ms"] / 1000.0, 0.35 * d)
-        vot = min(ac.get("vot_ms") / 1000.0, 0.45 * d) if is_stop else 0.0
-        aspiration_db = ac.get("AH")
-        if is_stop and ac.get("AV") == 0.0 and _unaspirated(symbols, i):
-            vot = min(vot, g["unaspirated_vot_ms"] / 1000.0)
-            aspiration_db = 0.0
+        vot = float(vots[i])
+        aspiration_db = 0.0 if unaspirated[i] else ac.get("AH")
         release = e - vot
         hold_end = max(s + edge, release) if is_stop else e - edge
         stress = _stress_of(timeline, phone)

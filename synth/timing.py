@@ -16,9 +16,12 @@ import math
 import re
 from dataclasses import dataclass
 
+import numpy as np
+
 from rules.loader import DurationRules
 from synth.errors import IntraoralError
 from synth.slots import utterance_slots
+from synth import phoneset
 from synth.phoneset import PAUSE
 from synth.types import Timeline, TimedPhone, TimedSyllable, TimedWord, Utterance
 
@@ -155,3 +158,83 @@ def build_timeline(utterance: Utterance, *, rate: float = 1.0, rules=None) -> Ti
             earlier = [syllables[k].end for k in range(index) if syllables[k].word == s.word]
             s.start = s.end = earlier[-1] if earlier else words[s.word].start
     return Timeline(phones=phones, words=words, syllables=syllables)
+
+
+# --------------------------------------------------------------------------------------------------
+# Stop releases: the one convention of timing, trajectories, contact classes and sources
+
+MAX_VOT_SHARE = 0.45
+"""A stop's voice onset time is at most this share of its interval (a short stop keeps a closure)."""
+
+
+def with_gaps_as_pauses(phones: list[TimedPhone]) -> tuple[list[TimedPhone], list[int]]:
+    """The phones with every gap between them (and before the first) longer than 1 ms filled by a
+    pause ``_`` (a gap is silence), and the index of each original phone in that list."""
+    out: list[TimedPhone] = []
+    index: list[int] = []
+    previous_end = 0.0
+    for phone in phones:
+        if phone.start > previous_end + 1e-3:
+            out.append(TimedPhone(PAUSE, previous_end, phone.start))
+        index.append(len(out))
+        out.append(phone)
+        previous_end = max(previous_end, phone.end)
+    return out, index
+
+
+def unaspirated(symbols: list[str], i: int) -> bool:
+    """A voiceless stop ``symbols[i]`` is unaspirated after a voiceless fricative of its cluster
+    ('sk', 'st', 'sp') and before a voiceless obstruent ('kt', 'ps'), as in Swedish."""
+    def obstruent(j: int) -> bool:
+        if not 0 <= j < len(symbols) or symbols[j] == PAUSE:
+            return False
+        f = phoneset.features(symbols[j])
+        return f.manner in ("stop", "fricative") and f.voicing == "voiceless" and symbols[j] != "h"
+
+    return obstruent(i + 1) or (obstruent(i - 1) and phoneset.features(symbols[i - 1]).manner == "fricative")
+
+
+def voice_onset_times(phones: list[TimedPhone], formants) -> tuple[np.ndarray, np.ndarray]:
+    """(VOT s [shape=(n,)], unaspirated bool [shape=(n,)]) of ``phones`` (gaps already filled by
+    pauses, :func:`with_gaps_as_pauses`) from ``formants`` (:class:`synth.formant.FormantRules`).
+
+    A stop's interval is its closure and then its VOT: the closure is released ``vot_ms`` before the
+    stop's end (``formants.rules``), at most :data:`MAX_VOT_SHARE` of the interval; a voiceless
+    stop that is :func:`unaspirated` releases ``unaspirated_vot_ms`` before its end (if shorter).
+    Every other phone has VOT 0 (its "release" is its end)."""
+    symbols = [p.phone for p in phones]
+    vot = np.zeros(len(phones))
+    plain = np.zeros(len(phones), dtype=bool)
+    short_ms = formants.settings["unaspirated_vot_ms"]
+    for i, phone in enumerate(phones):
+        if phone.phone == PAUSE or phoneset.features(phone.phone).manner != "stop":
+            continue
+        rule = formants.phones[phoneset.base_symbol(phone.phone)]
+        seconds = min(rule.get("vot_ms") / 1000.0, MAX_VOT_SHARE * max(phone.end - phone.start, 0.0))
+        if rule.get("AV") == 0.0 and unaspirated(symbols, i):
+            seconds = min(seconds, short_ms / 1000.0)
+            plain[i] = True
+        vot[i] = seconds
+    return vot, plain
+
+
+def release_times(timeline: Timeline, rules=None) -> np.ndarray:
+    """The release time (s) of every phone of ``timeline`` [shape=(n_phones,)]: a stop's closure
+    ends at its release, its end minus its VOT (:func:`voice_onset_times`; the burst sounds there and
+    the aspiration fills the rest of the interval); every other phone's release is its end.
+
+    The trajectories hold a stop's closure to its release and open the tract during its VOT, the
+    contact classes check the closure up to it, and the voices put the burst there: one rule for
+    all. ``rules``: a :class:`rules.ruleset.RuleSet` (its ``formants.rules``), parsed
+    :class:`synth.formant.FormantRules`, or ``None`` for the shipped rules."""
+    from synth.formant import FormantRules
+
+    if not isinstance(rules, FormantRules):
+        from rules.ruleset import resolve
+
+        rules = resolve(rules).formants
+    filled, index = with_gaps_as_pauses(timeline.phones)
+    vot, _ = voice_onset_times(filled, rules)
+    ends = np.fromiter((p.end for p in timeline.phones), float, len(timeline.phones))
+    return ends - vot[np.asarray(index, dtype=int)] if index else ends
+

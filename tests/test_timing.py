@@ -139,3 +139,48 @@ def test_a_word_without_phones_gets_a_zero_length_interval_in_place():
     timeline = build_timeline(utterance)
     empty = timeline.words[1]
     assert empty.start == empty.end == timeline.words[0].end <= timeline.words[2].start
+
+
+def test_a_stop_is_released_its_vot_before_its_end_unaspirated_after_s():
+    """One release rule for every stage (synth.timing.release_times): a voiceless stop's closure
+    ends vot_ms (formants.rules) before its end, at most 45 % of its interval; after /s/ of its
+    cluster only unaspirated_vot_ms; every other phone's release is its end; a gap is silence."""
+    from synth.formant import load_formant_rules
+    from synth.frontend import analyse
+    from synth.timing import release_times
+    from synth.types import Timeline, TimedPhone
+
+    rules = load_formant_rules()
+    vot_k = rules.phones["k"].get("vot_ms") / 1000.0
+    short = rules.settings["unaspirated_vot_ms"] / 1000.0
+    assert short < vot_k
+    timeline = build_timeline(analyse("skaka"))
+    releases = release_times(timeline)
+    ks = [i for i, p in enumerate(timeline.phones) if p.phone.rstrip("ː") == "k"]
+    assert len(ks) == 2
+    first, second = (timeline.phones[i] for i in ks)
+    assert releases[ks[0]] == pytest.approx(first.end - min(short, 0.45 * (first.end - first.start)))
+    assert releases[ks[1]] == pytest.approx(second.end - min(vot_k, 0.45 * (second.end - second.start)))
+    others = [i for i in range(len(timeline.phones)) if i not in ks]
+    assert all(releases[i] == timeline.phones[i].end for i in others)
+    # /s/ across a gap (silence) is not the stop's cluster: the stop is aspirated
+    gapped = Timeline([TimedPhone("s", 0.0, 0.1), TimedPhone("k", 0.2, 0.3), TimedPhone("a", 0.3, 0.4)])
+    assert release_times(gapped)[1] == pytest.approx(0.3 - min(vot_k, 0.045))
+
+
+def test_the_formant_voices_burst_sounds_at_the_release():
+    """The sources use the same release: silence before it, the burst level just after it."""
+    from synth.formant import control_tracks, load_formant_rules
+    from synth.frontend import analyse
+    from synth.timing import release_times
+
+    timeline = build_timeline(analyse("apa"))
+    i = next(i for i, p in enumerate(timeline.phones) if p.phone.rstrip("ː") == "p")
+    release = release_times(timeline)[i]
+    tracks = control_tracks(timeline, 22050)
+    burst = load_formant_rules().phones["p"].get("burst")
+    level = tracks.frication_db.at(release + [-0.002, 0.0, 0.002])
+    assert level[0] == 0.0 and level[1] == pytest.approx(burst) and level[2] == pytest.approx(burst)
+    aspiration = tracks.aspiration_db.at([release - 0.002, 0.5 * (release + timeline.phones[i].end)])
+    assert aspiration[0] == 0.0 and aspiration[1] > 0.0
+
