@@ -376,11 +376,16 @@ class PhoneCheck:
     """Frames of complete closure (some row closed) within [start, end)."""
     interval_frames: int
     first_closure: float | None
-    """Where the first closed frame lies in the interval (fraction), ``None`` without closure."""
+    """Where the first closed frame lies in the phone's articulation (fraction of ``begin`` to
+    ``release``), ``None`` without closure."""
     worst: np.ndarray | None = None
     """The contacts [shape=(62,)] of the first failing frame (else of the window's middle frame)."""
     middle: np.ndarray | None = None
     """The contacts [shape=(62,)] of the frame nearest the middle of the interval."""
+    release: float | None = None
+    """The end of the phone's articulation (s): a stop's release, else its end."""
+    begin: float | None = None
+    """The start of the phone's articulation (s): the release of a stop before it, else its start."""
 
     @property
     def held(self) -> bool:
@@ -402,14 +407,20 @@ def window_frames(times_s: np.ndarray, start: float, end: float, window: tuple[f
 
 
 def check_timeline(timeline, times_s: np.ndarray, contacts: np.ndarray, grid: Grid,
-                   rules: ContactRules | None = None, phones: set[int] | None = None) -> list[PhoneCheck]:
+                   rules: ContactRules | None = None, phones: set[int] | None = None,
+                   rule_set=None) -> list[PhoneCheck]:
     """Check every phone of ``timeline`` that has a contact rule against the EPG frames
     (``times_s`` [shape=(n,)] s, ``contacts`` [shape=(n, 62)] bool); ``phones`` limits the check to
-    those timeline indices."""
+    those timeline indices. A rule's window is a fraction of the phone's articulation, the interval
+    the trajectories reach its targets in (:func:`synth.timing.articulatory_intervals` with
+    ``rule_set``'s formants.rules): a stop's from its start to its release (its VOT before its end),
+    a phone after a stop's from that release to its end."""
+    from synth.timing import articulatory_intervals
     from synth.trajectory import timeline_slots
 
-    rules = rules or load_contact_rules()
+    rules = rules or load_contact_rules(rule_set)
     stream, where = timeline_slots(timeline)
+    art_starts, releases = articulatory_intervals(timeline, rule_set)
     cells = grid.grid(contacts)
     present = grid.present
     closure = complete_closure(cells, present)
@@ -423,19 +434,20 @@ def check_timeline(timeline, times_s: np.ndarray, contacts: np.ndarray, grid: Gr
         rule = rules.resolve(stream, where[i])
         if rule is None:
             continue
-        frames = window_frames(times_s, p.start, p.end, rule.window)
+        begin, release = float(art_starts[i]), float(releases[i])
+        frames = window_frames(times_s, begin, release, rule.window)
         key = id(rule.contact_class)
         if key not in cache:
             cache[key] = rule.contact_class.violations(cells, present)
         failing = frames[cache[key][frames] > 0]
         interval = np.flatnonzero((times_s >= p.start - 1e-9) & (times_s < p.end - 1e-9))
         closed = interval[closure[interval]]
-        first = None if closed.size == 0 else float((times_s[closed[0]] - p.start) / max(p.end - p.start, 1e-9))
+        first = None if closed.size == 0 else float((times_s[closed[0]] - begin) / max(release - begin, 1e-9))
         shown = failing[0] if failing.size else frames[len(frames) // 2]
         middle = int(np.argmin(np.abs(times_s - 0.5 * (p.start + p.end))))
         checks.append(PhoneCheck(i, p.phone, p.start, p.end, rule, frames, failing, int(closed.size),
                                  int(interval.size), first, np.asarray(contacts[shown], dtype=bool),
-                                 np.asarray(contacts[middle], dtype=bool)))
+                                 np.asarray(contacts[middle], dtype=bool), release, begin))
     return checks
 
 
@@ -567,7 +579,8 @@ def run_battery(contexts: list[Context] | None = None, rates=RATES, *, model=Non
                 rules: ContactRules | None = None, trajectories_for=None, rule_set=None) -> list[BatteryRow]:
     """Synthesise all contexts at all rates in one trajectory/shape/EPG run and check every phone
     with a contact rule. ``trajectories_for(timeline) -> Trajectories`` replaces the rule-based
-    trajectories (a tuner's candidate); default :func:`synth.trajectory.build_trajectories`."""
+    trajectories (a tuner's candidate); default :func:`synth.trajectory.build_trajectories` with
+    ``rule_set`` (``None``: the shipped rules), whose timing and releases the checks use as well."""
     import warnings
 
     from synth.collision import resolve_collisions
@@ -579,7 +592,7 @@ def run_battery(contexts: list[Context] | None = None, rates=RATES, *, model=Non
     model = load_model() if model is None else model
     grid = Grid.of_model(model)
     rules = rules or load_contact_rules(rule_set)
-    build = trajectories_for or build_trajectories
+    build = trajectories_for or (lambda timeline: build_trajectories(timeline, rules=rule_set))
     runs = []
     for rate in rates:
         timeline, members = battery_timeline(contexts, rate, rule_set)
@@ -610,7 +623,7 @@ def run_battery(contexts: list[Context] | None = None, rates=RATES, *, model=Non
             chosen = indices if context.focus is None else [indices[j] for j in context.focus]
             for i in chosen:
                 owner[i] = k
-        for check in check_timeline(timeline, trajectories.times_s, part, grid, rules, set(owner)):
+        for check in check_timeline(timeline, trajectories.times_s, part, grid, rules, set(owner), rule_set):
             rows.append(BatteryRow(contexts[owner[check.index]].label, rate, check))
     return rows
 

@@ -127,6 +127,7 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
     from rules.loader import load_target_rules
     from synth.contacts import (ANCHOR_VOWEL, RATES, battery_timeline, context_battery, load_contact_rules,
                                 window_frames)
+    from synth.timing import articulatory_intervals
     from synth.trajectory import TrajectoryClampWarning, half_cosine, piece_table, timeline_slots
 
     contact_rules = contact_rules or load_contact_rules(rule_set)
@@ -158,6 +159,7 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
             warnings.simplefilter("ignore", TrajectoryClampWarning)
             table = piece_table(timeline, targets=target_rules, rules=rule_set)
         stream, where = timeline_slots(timeline)
+        art_starts, releases = articulatory_intervals(timeline, rule_set)   # the windows' intervals
         n_frames = int(np.floor(timeline.duration_s * 100.0 + 1e-9)) + 1
         times = np.arange(n_frames) / 100.0
         affected = np.zeros(table.values.shape, dtype=bool)
@@ -190,7 +192,7 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
                 if p.phone.rstrip("ː") not in phones:
                     continue
                 rule = contact_rules.resolve(stream, where[i])
-                window = window_frames(times, p.start, p.end, rule.window) if rule else np.array([], int)
+                window = window_frames(times, art_starts[i], releases[i], rule.window) if rule else np.array([], int)
                 picked = _spread(window, frames_per_window).tolist()
                 middle = int(np.argmin(np.abs(times - 0.5 * (p.start + p.end))))
                 vcv = context.vcv     # not "ala" of the front end: its /ɑː/ is no /VCV/ context

@@ -238,3 +238,17 @@ def release_times(timeline: Timeline, rules=None) -> np.ndarray:
     ends = np.fromiter((p.end for p in timeline.phones), float, len(timeline.phones))
     return ends - vot[np.asarray(index, dtype=int)] if index else ends
 
+
+def articulatory_intervals(timeline: Timeline, rules=None) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, ends) in s [shape=(n_phones,)] of every phone's articulation: a phone's articulation
+    ends at its release (:func:`release_times`), and a phone that follows a stop without a gap begins
+    its articulation at that stop's release, so during a stop's VOT (its burst and aspiration) the
+    tract moves towards the next phone, as the tongue or lips do when they leave a closure. The
+    intervals tile the timeline as the phones do, shifted at each stop's release."""
+    ends = release_times(timeline, rules)
+    starts = np.fromiter((p.start for p in timeline.phones), float, len(timeline.phones))
+    phone_ends = np.fromiter((p.end for p in timeline.phones), float, len(timeline.phones))
+    follows = np.zeros(starts.shape, dtype=bool)
+    follows[1:] = (ends[:-1] < phone_ends[:-1]) & (np.abs(starts[1:] - phone_ends[:-1]) < 1e-6)
+    starts[1:] = np.where(follows[1:], ends[:-1], starts[1:])
+    return starts, ends

@@ -1,7 +1,11 @@
 """Trajectory rules: a :class:`Timeline` -> articulatory :class:`Trajectories` (DESIGN section 7).
 
 Each phone gives each parameter two *knots*, its onset target and its offset target (from
-``rules/targets.rules``), reached at fractions of the phone set in ``rules/lags.rules`` (``reach``).
+``rules/targets.rules``), reached at fractions of the phone's articulation set in ``rules/lags.rules``
+(``reach``). A phone's articulation (:func:`synth.timing.articulatory_intervals`) is its interval,
+except that a stop's ends at its release (its VOT before its end, where the voices put the burst)
+and the phone after a stop begins at that release: the closure holds up to the burst and the tract
+opens while the aspiration sounds.
 Between consecutive knots the curve is one half-cosine piece, so every phone contributes two pieces
 per parameter (into its onset target, then from onset to offset target; six for a VCV), each join
 has zero slope and the curve is continuous in value and slope. The first piece rises from the rest
@@ -32,6 +36,7 @@ from rules.loader import PHRASE_BOUNDARY, LagRules, Slot, TargetRules, phone_fea
 from synth.errors import IntraoralError
 from synth.phoneset import PAUSE
 from synth.slots import timeline_slots  # noqa: F401  (the one stream builder; imported from here too)
+from synth.timing import articulatory_intervals
 from synth.types import FRAME_RATE_HZ, Timeline, Trajectories
 _MIN_PIECE_S = 1e-4
 """Knots closer than this (after lags) are pushed apart so no piece has zero length."""
@@ -96,12 +101,11 @@ def piece_table(timeline: Timeline, *, targets: TargetRules | None = None,
     """Build the half-cosine knot table of a timeline (see the module docstring). ``targets`` and
     ``lags`` default to those of ``rules`` (a :class:`rules.ruleset.RuleSet`; ``None``: shipped)."""
     timeline.check()
-    if targets is None or lags is None:
-        from rules.ruleset import resolve
+    from rules.ruleset import resolve
 
-        rules = resolve(rules)
-        targets = targets or rules.targets
-        lags = lags or rules.lags
+    rules = resolve(rules)
+    targets = targets or rules.targets
+    lags = lags or rules.lags
     if articulators is None:
         articulators = getattr(rules, "articulators", None) or load_articulator_table()
     names = articulators.names
@@ -112,6 +116,11 @@ def piece_table(timeline: Timeline, *, targets: TargetRules | None = None,
     starts = np.fromiter((p.start for p in phones), float, n)
     ends = np.fromiter((p.end for p in phones), float, n)
     dur = ends - starts
+    # targets are reached within each phone's articulation (synth.timing): a stop holds its closure
+    # from its start to its release, and the next phone's articulation begins there, so the tract
+    # opens during the stop's VOT, while the burst and the aspiration sound
+    art_starts, art_ends = articulatory_intervals(timeline, rules)
+    art_dur = art_ends - art_starts
 
     own_on = np.full((n, n_params), np.nan)
     own_off = np.full((n, n_params), np.nan)
@@ -170,8 +179,8 @@ def piece_table(timeline: Timeline, *, targets: TargetRules | None = None,
     rest_refs = [str(rest_targets[p].ref) if p in rest_targets else "rest" for p in names]
 
     # base knot times (shared by all parameters), then per-parameter lag shifts
-    base_on = starts + reach_on * dur
-    base_off = ends - reach_off * dur
+    base_on = art_starts + reach_on * art_dur
+    base_off = art_ends - reach_off * art_dur
     shift_into = lag_on.copy()             # transition into phone i: its onset lag ...
     shift_into[1:] += lag_off[:-1]          # ... plus the offset lag of the phone it leaves
     # a lag is limited to LAG_CAP of the shorter phone of its transition, so that in fast speech

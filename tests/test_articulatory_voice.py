@@ -163,6 +163,36 @@ def test_voiceless_stops_have_a_silent_closure_and_a_burst(stop):
     assert after.max() > 100 * np.mean(closure ** 2) + 1e-12
 
 
+@pytest.mark.parametrize("stop", ["p", "t", "k"])
+def test_the_tract_of_a_voiceless_stop_opens_while_its_aspiration_sounds(stop):
+    """/aCa/ through the front end: the computed tract (trajectories at 1 kHz, shapes with collisions,
+    area function) is shut from a fifth of the closure interval to the release the sources use
+    (synth.timing.release_times: the burst), and open within the first half of the VOT, so the
+    aspiration passes the opening tract and carries its formant transitions (before, the closure was
+    held to the phone's end and the tract opened only in the vowel; measured: /p/ opens 12 ms after
+    the burst, /t/ 3, /k/ 11, of VOTs of 42, 40, 42 ms)."""
+    from synth.articulatory import CLOSED_CM2
+    from synth.timing import release_times
+    from synth.types import Trajectories
+
+    timeline = build_timeline(analyse(f"a{stop}a"))
+    i = next(i for i, p in enumerate(timeline.phones) if p.phone.rstrip("ː") == stop)
+    phone, release = timeline.phones[i], release_times(timeline)[i]
+    dense = build_trajectories(timeline, frame_rate_hz=1000.0)
+    inside = (dense.times_s >= phone.start) & (dense.times_s < phone.end)
+    part = Trajectories(times_s=dense.times_s[inside], values=dense.values[inside], parameters=dense.parameters)
+    t = part.times_s
+    open_area = analyse_tract(part).formants.constriction_cm2
+    closure = (t >= phone.start + 0.2 * (release - phone.start)) & (t < release)
+    assert (open_area[closure] < CLOSED_CM2).all()
+    opened = t[(t >= release) & (open_area >= CLOSED_CM2)]
+    assert opened.size, f"/{stop}/ still shut at its end, {1000 * (phone.end - release):.0f} ms after its release"
+    assert (open_area[t >= opened[0]] >= CLOSED_CM2).all()          # and stays open into the vowel
+    assert opened[0] - release < 0.5 * (phone.end - release)         # in the first half of the VOT
+    print(f"/{stop}/: opens {1000 * (opened[0] - release):.0f} ms after the release, "
+          f"{1000 * (phone.end - opened[0]):.0f} ms before the voicing")
+
+
 def _nasal_vcv(text, nasal):
     """(analysis, timeline, synthesis tracks, audio, middle of the nasal (s, s)) of /aCa/."""
     from synth.types import Syllable, Utterance, Word

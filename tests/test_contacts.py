@@ -211,7 +211,7 @@ def test_stop_is_closed_from_a_fifth_of_its_interval_to_its_release(text, stop):
     for row in rows:
         check = row.check
         assert check.held, battery_table(rows)
-        first_window_frame = (check.frames[0] / 100.0 - check.start) / (check.end - check.start)
+        first_window_frame = (check.frames[0] / 100.0 - check.begin) / (check.release - check.begin)
         assert check.first_closure is not None and check.first_closure <= first_window_frame + 1e-9
         assert check.closure_frames >= len(check.frames)
 

@@ -184,3 +184,19 @@ def test_the_formant_voices_burst_sounds_at_the_release():
     aspiration = tracks.aspiration_db.at([release - 0.002, 0.5 * (release + timeline.phones[i].end)])
     assert aspiration[0] == 0.0 and aspiration[1] > 0.0
 
+
+def test_articulations_tile_the_timeline_shifted_at_each_stop_release():
+    """A phone's articulation ends at its release; the phone after a stop begins its articulation at
+    that release (the tract moves towards it during the stop's VOT); elsewhere the phone's own start."""
+    from synth.frontend import analyse
+    from synth.timing import articulatory_intervals, release_times
+
+    timeline = build_timeline(analyse("kopp kaffe"))
+    starts, ends = articulatory_intervals(timeline)
+    assert (ends == release_times(timeline)).all()
+    assert (starts[1:] == ends[:-1]).all() and starts[0] == timeline.phones[0].start
+    stops = [i for i, p in enumerate(timeline.phones[:-1]) if ends[i] < p.end]
+    assert len(stops) >= 3                                   # k, p, k (the second p's VOT too)
+    for i, p in enumerate(timeline.phones):
+        assert starts[i] == (ends[i - 1] if i - 1 in stops else p.start)
+        assert starts[i] < ends[i]

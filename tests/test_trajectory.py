@@ -330,3 +330,37 @@ def test_provenance_of_a_long_text_costs_no_memory_until_it_is_read():
     assert first_tt["phone"] == 0 and first_tt["symbol"] == "a"
     assert first_tt["time_s"] == round(float(table.times_s[1, PARAMETERS.index("TT")]), 6)
     assert [e["parameter"] for e in entries[:len(PARAMETERS)]] == list(PARAMETERS)
+
+
+@pytest.mark.parametrize("stop", ["p", "t", "k", "b", "d", "ɡ"])
+def test_a_stop_holds_its_targets_to_its_release_then_opens_during_its_vot(stop):
+    """The offset targets of a stop are reached at its release (synth.timing.release_times: the
+    burst's time), not at the end of its interval: the movement into the next vowel starts while the
+    burst and the aspiration sound. Parameters without a lag have their offset knot `reach offset`
+    of the stop's articulation (start to release) before the release, and the vowel's articulation
+    runs from the release to its end (synth.timing.articulatory_intervals)."""
+    from rules.ruleset import default_rules
+    from synth.timing import release_times
+
+    timeline = vcv("a", stop, "a")
+    phone = timeline.phones[1]
+    release = release_times(timeline)[1]
+    vot = phone.end - release
+    assert vot > 0.005
+    stream = [PHRASE_BOUNDARY, Slot(stop, phone_features(stop)), PHRASE_BOUNDARY]
+    reach = default_rules().lags.reach_for(stream, 1)
+    table = piece_table(timeline)
+    offset = table.times_s[4]          # knot 2i+2 of phone 1: its offset targets
+    free = [j for j, name in enumerate(table.parameters) if lag_ms(stop, name) == (0.0, 0.0)]
+    assert free
+    expected = release - reach.offset * (release - phone.start)
+    assert np.allclose(offset[free], expected, atol=1e-6), (offset[free], expected)
+    assert (offset[free] < phone.end - 0.5 * vot).all()
+    # the vowel's articulation starts at the release: its onset targets are reached `reach onset`
+    # of the interval from the release to its end after the release, not after its voicing onset
+    vowel = timeline.phones[2]
+    vowel_stream = [PHRASE_BOUNDARY, Slot("a", phone_features("a")), PHRASE_BOUNDARY]
+    vowel_reach = default_rules().lags.reach_for(vowel_stream, 1)
+    onset = table.times_s[5]           # knot 2i+1 of phone 2: the vowel's onset targets
+    free_vowel = [j for j in free if lag_ms("a", table.parameters[j]) == (0.0, 0.0)]
+    assert np.allclose(onset[free_vowel], release + vowel_reach.onset * (vowel.end - release), atol=1e-6)
