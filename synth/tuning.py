@@ -100,13 +100,13 @@ def cog_lat(contacts: np.ndarray, layout: ElectrodeLayout) -> tuple[np.ndarray, 
 # Contact classes: rules/contacts.rules (synth.contacts), each phone's context-free class
 
 
-def _class_of(phone: str):
+def _class_of(phone: str, rules=None):
     from synth.contacts import load_contact_rules
     from synth.phoneset import is_phone
 
     if not is_phone(phone):
         return None
-    rule = load_contact_rules().context_free(phone)
+    rule = load_contact_rules(rules).context_free(phone)
     return None if rule is None else rule.contact_class
 
 
@@ -115,18 +115,20 @@ def has_contact_class(phone: str) -> bool:
     return _class_of(phone) is not None
 
 
-def class_violations(phone: str, contacts: np.ndarray, layout: ElectrodeLayout) -> np.ndarray:
+def class_violations(phone: str, contacts: np.ndarray, layout: ElectrodeLayout, rules=None) -> np.ndarray:
     """How far each frame's contacts [shape=(n, 62)] are from ``phone``'s contact class ([shape=(n,)] int;
-    0 = the frame shows it). A phone without a class never violates one."""
-    contact_class = _class_of(phone)
+    0 = the frame shows it). A phone without a class never violates one. ``rules``: the RuleSet whose
+    ``contacts.rules`` gives the class (``None``: shipped)."""
+    contact_class = _class_of(phone, rules)
     if contact_class is None:
         return np.zeros(np.atleast_2d(contacts).shape[0], dtype=int)
     return np.asarray(contact_class.violations(layout.grid(contacts), layout.present), dtype=int)
 
 
-def contact_class_ok(phone: str, contacts: np.ndarray, layout: ElectrodeLayout) -> np.ndarray:
-    """Whether each frame's contacts [shape=(n, 62)] show ``phone``'s contact class ([shape=(n,)] bool)."""
-    return class_violations(phone, contacts, layout) == 0
+def contact_class_ok(phone: str, contacts: np.ndarray, layout: ElectrodeLayout, rules=None) -> np.ndarray:
+    """Whether each frame's contacts [shape=(n, 62)] show ``phone``'s contact class ([shape=(n,)] bool;
+    ``rules``: the RuleSet of the classes, ``None``: shipped)."""
+    return class_violations(phone, contacts, layout, rules) == 0
 
 
 def pattern_text(contacts: np.ndarray, layout: ElectrodeLayout) -> list[str]:
