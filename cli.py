@@ -565,9 +565,12 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--vowels", default=None, help="comma-separated vowels (default: every vowel of the table)")
     p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
     p.add_argument("--quick", action="store_true", help="a lighter search for quick looks")
-    p.add_argument("--write", action="store_true", help="write the tuned vowel targets into the target rule file")
-    p.add_argument("--rules", metavar="DIR", help="folder whose vowel_formants.tsv gives the target formants "
-                   "(the fit starts from and writes to the shipped targets.rules)")
+    p.add_argument("--write", action="store_true", help="write the tuned vowel rows into --rules DIR's "
+                   "targets.rules (made there from the shipped one when DIR has none; the shipped file is never "
+                   "touched then), else into the shipped rules/targets.rules; once, at the end, atomically")
+    p.add_argument("--rules", metavar="DIR", help="folder of rule files; each one found there replaces the "
+                   "shipped one: the fit aims at its vowel_formants.tsv, starts from its targets.rules, keeps "
+                   "its contacts.rules classes")
     p.set_defaults(run=run_fit_formants)
 
     fit.set_defaults(run=_missing_subcommand(fit, "fit command"))

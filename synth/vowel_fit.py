@@ -15,6 +15,11 @@ in /VCV/ with the new vowel, and the whole contact battery of ``intraoral contac
 check of a context that holds the vowel must still hold and no tongue knot there may leave the model's
 range (the trajectory stage would clamp it, with a warning); a change that breaks one is replaced by
 the search's next best articulations, then pulled back towards the old targets until all hold.
+
+Every function takes the RuleSet it works with (``rules``; ``None``: the shipped rules): the CLI's
+``--rules DIR`` reaches the table, the starting targets, the contexts' timing and consonant targets
+and the contact classes alike. The write step settles all vowels on RuleSets varied in memory
+(:meth:`rules.ruleset.RuleSet.with_targets`) and writes the file once (:func:`write_target_rows`).
 """
 
 from __future__ import annotations
@@ -94,46 +99,48 @@ def parse_vowel_table(path: str | os.PathLike, text: str) -> dict[str, VowelTarg
     return table
 
 
-def hvd_timeline(vowel: str):
-    """The timeline of the word /hVd/ (stressed; a short vowel is followed by a long d)."""
+def hvd_timeline(vowel: str, rules=None):
+    """The timeline of the word /hVd/ (stressed; a short vowel is followed by a long d) from the
+    timing rules of ``rules`` (a RuleSet; ``None``: shipped)."""
     from synth.timing import build_timeline
     from synth.types import Syllable, Utterance, Word
 
     coda = "d" if phoneset.is_long(vowel) else "dː"
     word = Word(text=f"h{vowel}d", accent=1, syllables=[Syllable(["h", vowel, coda], stress=1)])
-    return build_timeline(Utterance(text=word.text, words=[word], phrases=[(0, 1)]))
+    return build_timeline(Utterance(text=word.text, words=[word], phrases=[(0, 1)]), rules=rules)
 
 
-def hvd_midpoint(vowel: str) -> tuple[np.ndarray, object]:
-    """(activations [shape=(6,)] at the vowel's midpoint in /hVd/ from the current rules, timeline)."""
+def hvd_midpoint(vowel: str, rules=None) -> tuple[np.ndarray, object]:
+    """(activations [shape=(P,)] at the vowel's midpoint in /hVd/ from ``rules`` (a RuleSet; ``None``:
+    shipped), in :data:`PARAMETERS` order; the timeline)."""
     from synth.trajectory import build_trajectories
 
-    timeline = hvd_timeline(vowel)
-    traj = build_trajectories(timeline)
+    timeline = hvd_timeline(vowel, rules)
+    traj = build_trajectories(timeline, rules=rules)
     phone = next(p for p in timeline.phones if p.phone == vowel)
     middle = 0.5 * (phone.start + phone.end)
     return np.array([np.interp(middle, traj.times_s, traj.values[:, g]) for g in range(len(PARAMETERS))]), timeline
 
 
-def vowel_articulators(vowel: str) -> np.ndarray:
+def vowel_articulators(vowel: str, rules=None) -> np.ndarray:
     """The articulators other than the tongue and jaw (lips, velum) at the midpoint of ``vowel`` in
-    /hVd/ [shape=(P - 6,)], in :data:`PARAMETERS` order after the first six."""
-    activations, _ = hvd_midpoint(vowel)
+    /hVd/ with ``rules`` [shape=(P - 6,)], in :data:`PARAMETERS` order after the first six."""
+    activations, _ = hvd_midpoint(vowel, rules)
     return activations[len(TONGUE_PARAMETERS):]
 
 
-def static_formants(model, activations: np.ndarray, vowel: str, *, chunk: int = 1024) -> np.ndarray:
+def static_formants(model, activations: np.ndarray, vowel: str, *, chunk: int = 1024, rules=None) -> np.ndarray:
     """F1..F3 [shape=(n, 3)] Hz computed from static articulations ``activations`` [shape=(n, 6)]
-    (JH TB TD TT TA TW) with the lips and velum of ``vowel`` at its /hVd/ midpoint (the lip geometry
-    of the speaker model, which the jaw carries) (NaN where a peak is missing, and where the tract is
-    closed: a section narrower than :data:`OPEN_TRACT_CM2`)."""
+    (JH TB TD TT TA TW) with the lips and velum of ``vowel`` at its /hVd/ midpoint with ``rules``
+    (the lip geometry of the speaker model, which the jaw carries) (NaN where a peak is missing, and
+    where the tract is closed: a section narrower than :data:`OPEN_TRACT_CM2`)."""
     from synth.acoustics import formants
     from synth.area import area_function
     from synth.collision import resolve_collisions
     from synth.model import deform
 
     activations = np.atleast_2d(np.asarray(activations, float))[:, :len(TONGUE_PARAMETERS)]
-    others = vowel_articulators(vowel)
+    others = vowel_articulators(vowel, rules)
     out = np.full((activations.shape[0], 3), np.nan)
     for lo in range(0, activations.shape[0], chunk):
         part = activations[lo:lo + chunk]
@@ -181,10 +188,10 @@ overshoots the /hVd/ midpoint a little (towards a velar or palatal consonant), a
 just stays open closes the palate there (contacts found /ʉː/ closing row 8 in every context)."""
 
 
-def vowel_class_filter(model, vowel: str):
-    """Candidate filter keeping ``vowel``'s EPG contact class (``rules/contacts.rules``: no complete
-    closure anywhere; /iː/ also both sides touched) at the candidate and with TB and TD raised by
-    :data:`CONTEXT_MARGIN` (the class of /iː/, which asks for contact, at the candidate only)."""
+def vowel_class_filter(model, vowel: str, rules=None):
+    """Candidate filter keeping ``vowel``'s EPG contact class (``contacts.rules`` of ``rules``: no
+    complete closure anywhere; /iː/ also both sides touched) at the candidate and with TB and TD raised
+    by :data:`CONTEXT_MARGIN` (the class of /iː/, which asks for contact, at the candidate only)."""
     from synth.tuning import ElectrodeLayout, contact_class_ok, model_evaluator
 
     evaluate = model_evaluator(model)
@@ -195,10 +202,10 @@ def vowel_class_filter(model, vowel: str):
     low, high = np.array(model.parameter_ranges, dtype=float)[:len(TONGUE_PARAMETERS)].T
 
     def keep(candidates: np.ndarray) -> np.ndarray:
-        ok = contact_class_ok(vowel, evaluate(candidates), layout)
+        ok = contact_class_ok(vowel, evaluate(candidates), layout, rules)
         if vowel != "iː":   # a dorsum already at the top of its range cannot overshoot further
             raised = np.clip(candidates + raise_dorsum[None, :], low, high)
-            ok = ok & contact_class_ok(vowel, evaluate(raised), layout)
+            ok = ok & contact_class_ok(vowel, evaluate(raised), layout, rules)
         return ok
 
     return keep
@@ -221,9 +228,10 @@ def vowel_bounds(model) -> np.ndarray:
     return bounds
 
 
-def vcv_knots(vowel: str) -> tuple[np.ndarray, np.ndarray]:
+def vcv_knots(vowel: str, rules=None) -> tuple[np.ndarray, np.ndarray]:
     """(own targets, resistances) [shape=(k, 6)] of every tongue/jaw knot of the consonants of
-    rules/phones.txt between two ``vowel``s (/VCV/, a word each, as the contact battery makes them),
+    rules/phones.txt between two ``vowel``s (/VCV/, a word each, as the contact battery makes them)
+    with ``rules`` (a RuleSet; ``None``: shipped),
     NaN where a consonant leaves a parameter to the vowel. Between two equal vowels the vowel track
     is the vowel itself, so a knot of a candidate vowel ``v`` is ``r * own + (1 - r) * v`` exactly."""
     from synth.contacts import Context, battery_timeline, vcv_word
@@ -231,8 +239,8 @@ def vcv_knots(vowel: str) -> tuple[np.ndarray, np.ndarray]:
 
     contexts = [Context(f"{vowel}.{c}{vowel}", vcv_word(c, vowel, vowel), vcv=True)
                 for c in phoneset.consonants() if c != phoneset.PAUSE]
-    timeline, _ = battery_timeline(contexts, 1.0)
-    table = piece_table(timeline)
+    timeline, _ = battery_timeline(contexts, 1.0, rules)
+    table = piece_table(timeline, rules=rules)
     tongue = [table.parameters.index(name) for name in TONGUE_PARAMETERS]
     symbols = [timeline.phones[int(i)].phone for i in table.phone_index]
     consonant = np.array([p != phoneset.PAUSE and not phoneset.is_vowel(p) for p in symbols])
@@ -242,12 +250,12 @@ def vcv_knots(vowel: str) -> tuple[np.ndarray, np.ndarray]:
     return own, resistance
 
 
-def knots_in_range(vowel: str):
-    """Candidate filter: the /VCV/ knots of every consonant (:func:`vcv_knots`) with the candidate
+def knots_in_range(vowel: str, rules=None):
+    """Candidate filter: the /VCV/ knots of every consonant (:func:`vcv_knots` with ``rules``) with the candidate
     as the vowel stay in the model's range [-1, 1] -- else the trajectory stage clamps them, with a
     warning in ordinary synthesis (the consonants' virtual targets beyond 1 with resistances 0.9-0.97
     leave a front vowel TB up to about 0.75)."""
-    own, resistance = vcv_knots(vowel)
+    own, resistance = vcv_knots(vowel, rules)
     mixed = ~np.isnan(own)
 
     def keep(candidates: np.ndarray) -> np.ndarray:
@@ -258,9 +266,9 @@ def knots_in_range(vowel: str):
 
 
 def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quick: bool = False,
-              candidate_filter=None, bounds: np.ndarray | None = None) -> VowelFit:
+              candidate_filter=None, bounds: np.ndarray | None = None, rules=None) -> VowelFit:
     """Search ``vowel``'s articulation within ``bounds`` (default :func:`vowel_bounds`; see the module
-    docstring)."""
+    docstring); its lips and velum are those ``rules`` (a RuleSet; ``None``: shipped) give it."""
     ranges = vowel_bounds(model) if bounds is None else bounds
     low, high = ranges[:, 0], ranges[:, 1]
     start = np.clip(np.asarray(start, float)[:len(TONGUE_PARAMETERS)], low, high)
@@ -271,7 +279,7 @@ def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quic
 
     def score(candidates):
         candidates = np.clip(candidates, low, high)
-        err = formant_error(static_formants(model, candidates, vowel), target_hz)
+        err = formant_error(static_formants(model, candidates, vowel, rules=rules), target_hz)
         err = err + PULL * ((candidates - start[None, :]) ** 2).sum(axis=1)
         if candidate_filter is not None:
             err = np.where(candidate_filter(candidates), err, np.inf)
@@ -288,8 +296,8 @@ def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quic
     for step in (GRID_STEPS[::2] if quick else GRID_STEPS):
         candidates, err = score(best[None, :] + step * offsets)
         best = candidates[int(np.argmin(err))]
-    before = static_formants(model, start[None, :], vowel)[0]
-    after = static_formants(model, best[None, :], vowel)[0]
+    before = static_formants(model, start[None, :], vowel, rules=rules)[0]
+    after = static_formants(model, best[None, :], vowel, rules=rules)[0]
     every, errors = np.vstack(seen_candidates), np.concatenate(seen_errors)
     order = [i for i in np.argsort(errors, kind="stable") if np.isfinite(errors[i])]
     _, first = np.unique(np.round(every[order], 3), axis=0, return_index=True)
@@ -302,28 +310,30 @@ def _relative_error(computed, target) -> float:
     return float(np.mean(np.abs(computed[:2] / target[:2] - 1.0)))
 
 
-def context_classes_ok(model, consonants=CONTEXT_CONSONANTS, vowel: str = "a") -> dict[str, bool]:
-    """Whether each EPG-tuned consonant keeps its contact class in /VCV/ (``vowel``) with the active rules."""
+def context_classes_ok(model, consonants=CONTEXT_CONSONANTS, vowel: str = "a", rules=None) -> dict[str, bool]:
+    """Whether each EPG-tuned consonant keeps its contact class in /VCV/ (``vowel``) with ``rules``
+    (a RuleSet; ``None``: shipped)."""
     from synth.tuning import ElectrodeLayout, contact_class_ok, model_evaluator, vcv_midpoints
 
     evaluate = model_evaluator(model)
     layout = ElectrodeLayout.of_model(model)
-    contacts = evaluate(vcv_midpoints(list(consonants), vowel))
-    return {c: bool(contact_class_ok(c, contacts[i:i + 1], layout)[0]) for i, c in enumerate(consonants)}
+    contacts = evaluate(vcv_midpoints(list(consonants), vowel, rules))
+    return {c: bool(contact_class_ok(c, contacts[i:i + 1], layout, rules)[0]) for i, c in enumerate(consonants)}
 
 
-def knots_keep_classes(model, vowels: np.ndarray, held: dict[str, bool]) -> np.ndarray:
+def knots_keep_classes(model, vowels: np.ndarray, held: dict[str, bool], rules=None) -> np.ndarray:
     """[shape=(n,)] bool: for vowel articulations ``vowels`` [shape=(n, 6)], whether every consonant
     of ``held`` that holds (``{consonant: True}``) keeps its contact class at its knot
     ``r * own + (1 - r) * vowel`` (its onset targets and resistances in the target rules; a parameter
-    it leaves out follows the vowel) -- the consonant's midpoint in /VCV/, to first order."""
-    from rules.loader import load_target_rules
+    it leaves out follows the vowel) -- the consonant's midpoint in /VCV/, to first order. ``rules``:
+    the RuleSet of the targets and contact classes (``None``: shipped)."""
+    from rules.ruleset import resolve
     from synth.tuning import ElectrodeLayout, contact_class_ok, model_evaluator
 
     evaluate = model_evaluator(model)
     layout = ElectrodeLayout.of_model(model)
     ok = np.ones(len(vowels), bool)
-    blocks = load_target_rules().blocks
+    blocks = resolve(rules).targets.blocks
     for consonant, holds in held.items():
         if not holds:
             continue
@@ -337,17 +347,21 @@ def knots_keep_classes(model, vowels: np.ndarray, held: dict[str, bool]) -> np.n
                 if target is None or target.onset is None:
                     continue
                 knots[:, g] = target.resistance * target.onset + (1.0 - target.resistance) * vowels[:, g]
-        ok &= contact_class_ok(consonant, evaluate(np.clip(knots, -1.0, 1.0)), layout)   # as the trajectories clamp
+        ok &= contact_class_ok(consonant, evaluate(np.clip(knots, -1.0, 1.0)), layout, rules)  # as trajectories clamp
     return ok
 
 
-def battery_breaks(model) -> dict[str, set[str]]:
+def battery_breaks(model, rules=None) -> dict[str, set[str]]:
     """What fails in the contact battery of ``intraoral contacts`` (every context, both rates) with
-    the active rules, per vowel of the contexts: ``{vowel: {"C context rate", "TB knot of C in
-    context rate", ...}}`` -- the checks that do not hold their class, and the tongue knots that leave
-    the model's range [-1, 1] (the trajectory stage clamps those with a warning)."""
+    ``rules`` (a RuleSet; ``None``: shipped), per vowel of the contexts: ``{vowel: {"C context rate",
+    "TB knot of C in context rate", ...}}`` -- the checks that do not hold their class, and the tongue
+    knots that leave the model's range [-1, 1] (the trajectory stage clamps those with a warning).
+
+    Always the whole battery, as ``intraoral contacts`` runs it: a context's place in the battery's
+    timeline sets where the 100 Hz frames fall in its phones, so a check near its limit can hold in
+    the whole battery and fail in a battery of fewer contexts."""
     from synth.contacts import RATES, battery_timeline, context_battery, run_battery
-    from synth.trajectory import piece_table
+    from synth.trajectory import build_trajectories, piece_table
 
     contexts = context_battery()
     vowels_of = {c.label: {p for s in c.word.syllables for p in s.phones if phoneset.is_vowel(p)} for c in contexts}
@@ -357,13 +371,14 @@ def battery_breaks(model) -> dict[str, set[str]]:
         for vowel in vowels_of[label]:
             broken.setdefault(vowel, set()).add(what)
 
-    for row in run_battery(contexts, model=model):
+    for row in run_battery(contexts, model=model, rule_set=rules,
+                           trajectories_for=lambda timeline: build_trajectories(timeline, rules=rules)):
         if not row.check.held:
             add(row.context, f"{row.check.phone} in {row.context} at rate {row.rate:g}")
     tongue = [PARAMETERS.index(name) for name in TONGUE_PARAMETERS]
     for rate in RATES:
-        timeline, _ = battery_timeline(contexts, rate)
-        table = piece_table(timeline)
+        timeline, _ = battery_timeline(contexts, rate, rules)
+        table = piece_table(timeline, rules=rules)
         values = table.values[:, tongue]
         for k, j in zip(*np.nonzero(np.abs(values) > 1.0)):
             phone = timeline.phones[int(table.phone_index[k])]
@@ -378,55 +393,81 @@ def _clip_to_ranges(model, values: np.ndarray) -> np.ndarray:
     return np.clip(values, ranges[:, 0], ranges[:, 1])
 
 
-def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: int = 3) -> list[str]:
-    """Write the fitted articulations as the vowels' targets (``rules/targets.rules`` or ``path``).
+def target_file_to_write(rules=None) -> Path:
+    """The file ``fit formants --write`` writes: ``targets.rules`` in the ``--rules`` folder of
+    ``rules`` (a RuleSet), whether the folder has one or not (without one it is made from the shipped
+    file and the vowel rows), else the shipped ``rules/targets.rules`` (``rules`` ``None`` or the
+    shipped RuleSet)."""
+    from rules.ruleset import resolve
+
+    rules = resolve(rules)
+    return rules.folder / "targets.rules" if rules.folder is not None else rules.paths["targets.rules"]
+
+
+def vowel_rows(values: dict[str, np.ndarray]) -> dict[str, dict[str, tuple[float, None]]]:
+    """``{vowel: {parameter: (onset, None)}}`` of articulations ``{vowel: [shape=(6,)]}``, rounded to
+    the 3 decimals the rule file is written with (so what is checked is what is written)."""
+    return {v: {p: (round(float(x), 3), None) for p, x in zip(TONGUE_PARAMETERS, t)} for v, t in values.items()}
+
+
+def settle_vowel_targets(fits: list[VowelFit], model, rules=None, *,
+                         iterations: int = 3) -> tuple[dict[str, dict[str, tuple[float, None]]], list[str]]:
+    """The vowel rows to write for the fitted articulations, checked against ``rules`` (a RuleSet;
+    ``None``: shipped) varied in memory: nothing is written here. Returns ``(rows, notes)``: the rows
+    as :func:`vowel_rows` gives them, and notes on what was held back.
 
     A short vowel's midpoint falls short of its target (the half-cosine pieces), so the targets are
     corrected ``iterations`` times by what the /hVd/ midpoint still misses. Where a consonant tuned
     by ``fit epg`` (t d n s l k) then loses, in /VCV/ with that vowel, the contact class it had there
-    before, or the vowel's tract closes, the search's next best articulations are tried in order,
-    then mixtures with the vowel's old targets (:data:`PULL_BACK_STEPS`). The anchor vowel of the
-    contact tuning (:data:`synth.contacts.ANCHOR_VOWEL`) is not written. Returns notes on what was
-    held back."""
-    from rules.loader import rewrite_targets, target_table
+    before, or a check of the contact battery in a context of the vowel fails that held before, or
+    the vowel's tract closes, the search's next best articulations are tried in order, then mixtures
+    with the vowel's old targets (:data:`PULL_BACK_STEPS`). The anchor vowel of the contact tuning
+    (:data:`synth.contacts.ANCHOR_VOWEL`) is not written."""
+    from rules.loader import target_table
+    from rules.ruleset import resolve
 
     from synth.contacts import ANCHOR_VOWEL
 
+    rules = resolve(rules)
     notes = []
-    old = target_table(path)
+    old = target_table(rules)
     if any(f.vowel == ANCHOR_VOWEL for f in fits):
         notes.append(f"{ANCHOR_VOWEL}: not written: the consonants' contacts were tuned against its targets "
                      f"(fit epg, the /{ANCHOR_VOWEL}C{ANCHOR_VOWEL}/ electrode error of issue 13)")
         fits = [f for f in fits if f.vowel != ANCHOR_VOWEL]
     targets = {f.vowel: f.best.copy() for f in fits}
-    before_classes = {v: context_classes_ok(model, vowel=v) for v in targets}
-    before_battery = battery_breaks(model)
+    before_classes = {v: context_classes_ok(model, vowel=v, rules=rules) for v in targets}
+    before_battery = battery_breaks(model, rules)
+    rows: dict[str, dict[str, tuple[float, None]]] = {}
+    current = rules
 
-    def write(values: dict[str, np.ndarray]) -> None:
-        from rules.ruleset import forget_default_rules
+    def vary(values: dict[str, np.ndarray]) -> None:
+        """The rows so far with ``values`` replacing theirs, as a RuleSet varied from ``rules``."""
+        nonlocal current
+        rows.update(vowel_rows(values))
+        current = rules.with_targets(rows)
 
-        rewrite_targets(path, {v: {p: (round(float(x), 3), None) for p, x in zip(TONGUE_PARAMETERS, t)}
-                               for v, t in values.items()})
-        forget_default_rules()  # the stages read the shipped rules through the cached RuleSet
-
-    write(targets)
+    vary(targets)
     for _ in range(iterations):
         for f in fits:
-            achieved, _ = hvd_midpoint(f.vowel)
+            achieved, _ = hvd_midpoint(f.vowel, current)
             targets[f.vowel] = _clip_to_ranges(model, targets[f.vowel] + (f.best - achieved[:len(TONGUE_PARAMETERS)]))
-        write(targets)
+        vary(targets)
+
+    def midpoint_formants(vowel):
+        return static_formants(model, hvd_midpoint(vowel, current)[0][None, :], vowel, rules=current)
+
     def classes_hold(vowel):
-        now = context_classes_ok(model, vowel=vowel)
+        now = context_classes_ok(model, vowel=vowel, rules=current)
         broken = [c for c, ok in now.items() if before_classes[vowel].get(c) and not ok]
-        broken += sorted(battery_breaks(model).get(vowel, set()) - before_battery.get(vowel, set()))
-        open_tract = bool(np.all(np.isfinite(static_formants(model, hvd_midpoint(vowel)[0][None, :], vowel))))
-        return broken, open_tract
+        broken += sorted(battery_breaks(model, current).get(vowel, set())
+                         - before_battery.get(vowel, set()))
+        return broken, bool(np.all(np.isfinite(midpoint_formants(vowel))))
 
     by_vowel = {f.vowel: f for f in fits}
 
     def achieved_error(vowel):
-        fit = by_vowel[vowel]
-        return float(formant_error(static_formants(model, hvd_midpoint(vowel)[0][None, :], vowel), fit.target_hz)[0])
+        return float(formant_error(midpoint_formants(vowel), by_vowel[vowel].target_hz)[0])
 
     def settle(vowel, fitted, final: bool) -> np.ndarray | None:
         """The targets written for ``vowel`` (``None``: unsettled, another vowel of its contexts may
@@ -440,18 +481,19 @@ def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: i
         fit = by_vowel[vowel]
         alternatives = fit.alternatives if fit.alternatives is not None else np.zeros((0, len(TONGUE_PARAMETERS)))
         if len(alternatives):  # first those whose consonant knots keep their classes (cheap, batched)
-            alternatives = alternatives[knots_keep_classes(model, alternatives, before_classes[vowel])][:ALTERNATIVES]
+            alternatives = alternatives[knots_keep_classes(model, alternatives, before_classes[vowel],
+                                                           current)][:ALTERNATIVES]
         before_error = float(formant_error(fit.before_hz[None, :], fit.target_hz)[0])
         for rank, alternative in enumerate(alternatives):
             candidate = _clip_to_ranges(model, alternative + (fitted - fit.best))
-            write({vowel: candidate})
+            vary({vowel: candidate})
             if classes_hold(vowel) == ([], True) and achieved_error(vowel) <= before_error:
                 notes.append(f"{vowel}: the search's {rank + 2}. best articulation is written; the best breaks {why}")
                 return candidate
         previous = np.array([old.get(vowel, {}).get(p, (v, None))[0] for p, v in zip(TONGUE_PARAMETERS, fitted)])
         for keep in PULL_BACK_STEPS:
             mixed = keep * fitted + (1.0 - keep) * previous
-            write({vowel: mixed})
+            vary({vowel: mixed})
             broken, open_tract = classes_hold(vowel)
             if not broken and open_tract:
                 if keep < 1.0:
@@ -460,9 +502,9 @@ def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: i
             if final:
                 notes.append(f"{vowel} at {keep:.0%} of its fit breaks {_what_breaks(broken, open_tract, vowel)}")
         if not final:
-            write({vowel: fitted})
+            vary({vowel: fitted})
             return None
-        write({vowel: previous})
+        vary({vowel: previous})
         notes.append(f"{vowel}: no mixture with its old targets keeps its contexts; its old targets are kept")
         return previous
 
@@ -477,7 +519,35 @@ def write_vowel_targets(fits: list[VowelFit], model, path=None, *, iterations: i
             targets[vowel] = chosen
     for vowel in unsettled:
         targets[vowel] = settle(vowel, targets[vowel], final=True)
-    return notes
+    return vowel_rows(targets), notes
+
+
+def write_target_rows(rows: dict[str, dict[str, tuple[float, None]]], rules=None) -> Path:
+    """Write ``rows`` (:func:`settle_vowel_targets`) into :func:`target_file_to_write` of ``rules`` in
+    one step, and return that file. Only the values of the rows' parameter lines change (comments,
+    resistances, layout and every other line stay byte for byte); a ``--rules`` folder without a
+    ``targets.rules`` gets the file its rules were read from (the shipped one) with the new rows. The
+    new text is checked and written to a temporary file beside the target, then renamed onto it, so
+    an interrupted or failed run leaves the old file (or none) and never a half-written one."""
+    import shutil
+    import tempfile
+
+    from rules.loader import rewrite_targets
+    from rules.ruleset import resolve
+    from synth.atomic import write_bytes_atomic
+
+    rules = resolve(rules)
+    destination = target_file_to_write(rules)
+    source = rules.paths["targets.rules"]
+    if source == destination:
+        rewrite_targets(destination, rows)      # checked, then temp file + rename
+        return destination
+    with tempfile.TemporaryDirectory(prefix="intraoral-targets-") as draft_folder:
+        draft = Path(draft_folder) / "targets.rules"
+        shutil.copyfile(source, draft)
+        rewrite_targets(draft, rows)
+        write_bytes_atomic(destination, draft.read_bytes())
+    return destination
 
 
 def _what_breaks(broken: list[str], open_tract: bool, vowel: str) -> str:
@@ -510,27 +580,41 @@ def _hz(values) -> str:
 
 
 def run_fit_formants(args, rule_set=None) -> int:
-    """The ``intraoral fit formants`` command (``rule_set``: the RuleSet whose formant table is fitted)."""
+    """The ``intraoral fit formants`` command. ``rule_set`` (a RuleSet; ``None``: shipped) gives every
+    rule the fit uses: the formant table it aims at, the vowel targets it starts from, the timing and
+    consonant targets of the contexts, the contact classes it keeps; ``--write`` writes the vowel rows
+    into :func:`target_file_to_write` once, at the end, and the report's "after" columns are what the
+    file that was written gives (read again)."""
+    from rules.ruleset import RuleSet, default_rules, forget_default_rules, resolve
+    from synth.atomic import check_writable
     from synth.pipeline import _load_model
 
+    rules = resolve(rule_set)
     model = _load_model(getattr(args, "model", None))
-    table = read_vowel_table(rule_set)
+    table = read_vowel_table(rules)
     vowels = [v.strip() for v in args.vowels.split(",")] if args.vowels else list(table)
     unknown = [v for v in vowels if v not in table]
     if unknown:
-        raise IntraoralError(f"--vowels: {', '.join(unknown)} not in {TABLE_FILE} "
+        raise IntraoralError(f"--vowels: {', '.join(unknown)} not in {rules.paths[TABLE_FILE]} "
                              f"(expected some of {' '.join(table)})")
+    if args.write:  # what would stop the write fails before the search
+        from synth.contacts import ANCHOR_VOWEL
+
+        if set(vowels) == {ANCHOR_VOWEL}:
+            raise IntraoralError(f"--vowels {args.vowels} --write: nothing to write ({ANCHOR_VOWEL} is the vowel "
+                                 f"the consonants' contacts were tuned against, never rewritten)")
+        check_writable(target_file_to_write(rules))
     fits = []
     bounds = vowel_bounds(model)
     for vowel in vowels:
-        start, _ = hvd_midpoint(vowel)
-        contact_class, in_range = vowel_class_filter(model, vowel), knots_in_range(vowel)
+        start, _ = hvd_midpoint(vowel, rules)
+        contact_class, in_range = vowel_class_filter(model, vowel, rules), knots_in_range(vowel, rules)
 
         def keep(candidates, contact_class=contact_class, in_range=in_range):
             return contact_class(candidates) & in_range(candidates)
 
         fits.append(fit_vowel(model, vowel, table[vowel], start, quick=args.quick, candidate_filter=keep,
-                              bounds=bounds))
+                              bounds=bounds, rules=rules))
     notes = []
     measured = None
     if args.write:
@@ -540,11 +624,18 @@ def run_fit_formants(args, rule_set=None) -> int:
 
         with warnings.catch_warnings():  # intermediate targets may overshoot; the written ones are checked
             warnings.simplefilter("ignore", TrajectoryClampWarning)
-            notes = write_vowel_targets(fits, model)
-        measured = {f.vowel: static_formants(model, hvd_midpoint(f.vowel)[0][None, :], f.vowel)[0] for f in fits}
+            rows, notes = settle_vowel_targets(fits, model, rules)
+        written = write_target_rows(rows, rules)
+        if rules.folder is None:
+            forget_default_rules()
+            rewritten = default_rules()
+        else:
+            rewritten = RuleSet.load(rules.folder)
+        measured = {f.vowel: static_formants(model, hvd_midpoint(f.vowel, rewritten)[0][None, :], f.vowel,
+                                             rules=rewritten)[0] for f in fits}
     print(report_table(fits, measured))
     for note in notes:
         print(f"note: {note}")
     if args.write:
-        print("wrote the vowel targets to the target rules (the 'after' columns are what the rewritten rules give)")
+        print(f"wrote the vowel targets to {written} (the 'after' columns are what the rewritten rules give)")
     return 0

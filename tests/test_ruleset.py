@@ -241,4 +241,5 @@ def test_edited_vowel_formant_table_is_the_one_fit_formants_reads(tmp_path):
     assert "iː" in read_vowel_table() and "iː" not in read_vowel_table(edited)
     assert read_vowel_table(edited)["eː"].formants_hz[0] == 350.0 != read_vowel_table()["eː"].formants_hz[0]
     done = run_cli("fit", "formants", "--vowels", "iː", "--quick", "--rules", str(tmp_path))
-    assert done.returncode == 2 and done.stderr.startswith("intraoral: error: --vowels: iː not in vowel_formants.tsv")
+    assert done.returncode == 2 and done.stderr.startswith(
+        f"intraoral: error: --vowels: iː not in {tmp_path / 'vowel_formants.tsv'}")   # the folder's table, named
