@@ -262,13 +262,14 @@ def test_write_target_rows_replaces_the_file_at_once_so_an_interruption_at_the_r
     import os
 
     from rules.loader import target_table
-    from rules.ruleset import RuleSet
+    from rules.ruleset import RuleSet, shipped_folder
     from synth.vowel_fit import target_file_to_write, write_target_rows
 
+    assert target_file_to_write(None) == shipped_folder() / "targets.rules"   # without --rules: the shipped file
     folder = _rules_folder(tmp_path / "rules", with_targets=with_targets)
     rules = RuleSet.load(folder)
     destination = target_file_to_write(rules)
-    assert destination == folder / "targets.rules"
+    assert destination == folder / "targets.rules"      # with or without one there: never the shipped file
     before = destination.read_bytes() if with_targets else None
     files_before = sorted(p.name for p in folder.iterdir())
     rows = {FITTED: {"JH": (0.3, None)}}
@@ -290,3 +291,26 @@ def test_write_target_rows_replaces_the_file_at_once_so_an_interruption_at_the_r
     monkeypatch.setattr(os, "replace", real_replace)
     assert write_target_rows(rows, rules) == destination
     assert target_table(RuleSet.load(folder))[FITTED]["JH"] == (0.3, None)
+
+
+def test_the_write_steps_checks_use_the_rules_folders_consonant_targets(tmp_path):
+    """With DIR's /t/ tongue tip lowered (0.876 -> 0.2, no alveolar closure any more) the battery and
+    the /VCV/ class check of the write step find /t/ failing in DIR's rules, where the shipped rules
+    (the other test above) break nothing."""
+    from rules.ruleset import RuleSet
+    from synth.model import load_model
+    from synth.vowel_fit import context_classes_ok
+
+    folder = _rules_folder(tmp_path / "rules")
+    text = (folder / "targets.rules").read_text(encoding="utf-8")
+    assert text.count("phone t\n  JH   0.235            resist 1.00\n  TB   1.019            resist 0.85\n"
+                      "  TD   -0.185           resist 0.85\n  TT   0.876") == 1
+    (folder / "targets.rules").write_text(text.replace("  TD   -0.185           resist 0.85\n  TT   0.876",
+                                                       "  TD   -0.185           resist 0.85\n  TT   0.2"),
+                                          encoding="utf-8")
+    lowered = RuleSet.load(folder)
+    model = load_model()
+    assert context_classes_ok(model, ("t",), "eː", rules=lowered) == {"t": False}
+    assert context_classes_ok(model, ("t",), "eː") == {"t": True}
+    breaks = battery_breaks(model, lowered)
+    assert any(entry.startswith("t in ") for entry in breaks.get("eː", set())), breaks.get("eː")
