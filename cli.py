@@ -564,7 +564,8 @@ def register_fit(sub, parent) -> None:
                            help="tune vowel targets so the formants computed from the tract match a Swedish table")
     p.add_argument("--vowels", default=None, help="comma-separated vowels (default: every vowel of the table)")
     p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
-    p.add_argument("--quick", action="store_true", help="a lighter search for quick looks")
+    p.add_argument("--quick", action="store_true", help="a lighter search for quick looks: a third of the "
+                   "seeded random draws and the grid steps 0.2 and 0.05 only (under half the candidates)")
     p.add_argument("--write", action="store_true", help="write the tuned vowel rows into --rules DIR's "
                    "targets.rules (made there from the shipped one when DIR has none; the shipped file is never "
                    "touched then), else into the shipped rules/targets.rules; once, at the end, atomically")

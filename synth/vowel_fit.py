@@ -268,7 +268,8 @@ def knots_in_range(vowel: str, rules=None):
 def fit_vowel(model, vowel: str, target: VowelTarget, start: np.ndarray, *, quick: bool = False,
               candidate_filter=None, bounds: np.ndarray | None = None, rules=None) -> VowelFit:
     """Search ``vowel``'s articulation within ``bounds`` (default :func:`vowel_bounds`; see the module
-    docstring); its lips and velum are those ``rules`` (a RuleSet; ``None``: shipped) give it."""
+    docstring); its lips and velum are those ``rules`` (a RuleSet; ``None``: shipped) give it.
+    ``quick``: a third of :data:`RANDOM_DRAWS` and every other step of :data:`GRID_STEPS`."""
     ranges = vowel_bounds(model) if bounds is None else bounds
     low, high = ranges[:, 0], ranges[:, 1]
     start = np.clip(np.asarray(start, float)[:len(TONGUE_PARAMETERS)], low, high)
