@@ -61,14 +61,22 @@ def test_the_table_has_lips_and_velum_and_the_model_their_geometry(model):
 
 @pytest.mark.parametrize("text", ["apa", "ipi", "upu", "aba", "ama"])
 def test_lips_touch_through_every_bilabial_closure(model, text):
+    """The closure of /p b m/ runs from the phone's start to its release (synth.timing.release_times:
+    a stop's VOT before its end, where the burst sounds; a nasal's end): the lips touch over it and
+    part during the VOT."""
+    from synth.timing import release_times
+
     timeline, trajectories, tract = from_text(model, text)
     closures = phones_named(timeline, {"p", "b", "m", "pː", "bː", "mː"})
     assert closures
+    releases = release_times(timeline)
+    t = trajectories.times_s
     for i in closures:
-        frames = frames_of(timeline, trajectories, i)
+        frames = np.flatnonzero((t >= timeline.phones[i].start) & (t < releases[i]))
+        assert frames.size >= 3
         touching = tract.lip_gap_mm[frames] <= 0.5
         assert touching.mean() >= 0.8, (text, i, tract.lip_gap_mm[frames].round(2))
-        # released at its end: open again in the middle of the next vowel
+        # released at its release: open again in the middle of the next vowel
         assert tract.lip_gap_mm[middle(timeline, trajectories, i + 1)] > 2.0
 
 
