@@ -908,13 +908,14 @@ def targets_with_changes(rules: TargetRules, changes) -> TargetRules:
     """New TargetRules with ``changes`` ``{phone: {parameter: (onset, offset_or_None)}}`` applied,
     as :func:`rewrite_targets` would write them (same values, same blocks), without any file.
 
-    A phone's own plain block gets the new values (resistance kept); a phone that shares a block
-    (``phone p,b,m``) gets its own block right after the group's last one (resistances inherited).
+    A phone's own plain block gets the new values (resistance kept), and so does a context block
+    written ``... as NAME`` whose name is the key; a phone that shares a block (``phone p,b,m``)
+    gets its own block right after the group's last one (resistances inherited).
     """
     blocks = [TargetBlock(b.header, b.ref, dict(b.targets)) for b in rules.blocks]
     copy = TargetRules(rules.path, blocks)
     for phone, params in changes.items():
-        block = _own_block(copy, phone)
+        block = _own_block(copy, phone) or next((b for b in copy.blocks if b.ref.name == phone), None)
         if block is None:
             group = _shared_blocks(copy, phone)
             if not group:
@@ -952,15 +953,60 @@ def rewrite_targets(path: str | os.PathLike | None,
     block ``phone SYMBOL`` (a block listing only that phone), or the key is the name of a block
     written ``... as NAME``. An existing parameter line keeps its
     resistance and comment; a missing one is added after the block's last parameter line.
-    ``path=None`` rewrites the shipped file. The result is re-parsed before it replaces the file, so
-    a bad value leaves the file untouched.
+    ``path=None`` rewrites the shipped file. The result is re-parsed before it replaces the file
+    (temporary file + rename), so a bad value leaves the file untouched.
     """
+    target_path = Path(path) if path is not None else rule_file("targets.rules")
+    _write_target_text(target_path, _rewritten_target_text(target_path, changes))
+
+
+def target_file_to_write(rules=None) -> Path:
+    """The file a tuner's ``--write`` writes (``fit epg``, ``fit formants``): ``targets.rules`` in the
+    ``--rules`` folder of ``rules`` (a RuleSet), whether the folder has one or not (without one it
+    is made from the shipped file and the tuned rows), else the shipped ``rules/targets.rules``
+    (``rules`` ``None`` or the shipped RuleSet)."""
+    from rules.ruleset import resolve
+
+    rules = resolve(rules)
+    return rules.folder / "targets.rules" if rules.folder is not None else rules.paths["targets.rules"]
+
+
+def write_tuned_targets(changes: dict[str, dict[str, tuple[float, float | None]]], rules=None) -> Path:
+    """Write ``changes`` (as :func:`rewrite_targets` takes them) into :func:`target_file_to_write` of
+    ``rules`` (a RuleSet; ``None``: shipped) in one step, and return that file.
+
+    The new text is the ``targets.rules`` the rules were read from (a ``--rules`` folder's own, or
+    the shipped one when the folder has none) with only the values of the changed parameter lines
+    replaced (comments, resistances, layout and every other line stay byte for byte), checked
+    against the rules' articulator table, then written to a temporary file beside the destination
+    and renamed onto it: an interrupted or failed run leaves the old file (or none), never a
+    half-written one, and the shipped file is never touched when ``rules`` has a folder."""
+    from rules.ruleset import resolve
+
+    rules = resolve(rules)
+    destination = target_file_to_write(rules)
+    names = rules.articulators.names if rules.articulators is not None else None
+    _write_target_text(destination, _rewritten_target_text(rules.paths["targets.rules"], changes, names))
+    return destination
+
+
+def _write_target_text(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` atomically and forget every parse of the old file."""
     from rules.ruleset import forget_default_rules
     from synth.atomic import write_text_atomic
 
-    target_path = Path(path) if path is not None else rule_file("targets.rules")
-    text = _read(target_path)
-    rules = parse_target_rules(target_path, text)
+    write_text_atomic(path, text)
+    _parse_cached.cache_clear()  # even within one timestamp tick, the next load sees the new values
+    forget_default_rules()
+
+
+def _rewritten_target_text(source: Path, changes: dict[str, dict[str, tuple[float, float | None]]],
+                           names=None) -> str:
+    """The text of the target rule file ``source`` with ``changes`` applied (see
+    :func:`rewrite_targets`), parsed again (``names``: the parameters it may name) so that a bad
+    value raises :class:`IntraoralError` naming ``source`` before anything is written."""
+    text = _read(source)
+    rules = parse_target_rules(source, text, names)
     lines = text.split("\n")
     inserts: dict[int, list[str]] = {}
     for phone, params in changes.items():
@@ -972,12 +1018,12 @@ def rewrite_targets(path: str | os.PathLike | None,
             group = [b for b in rules.blocks if b.header.is_plain and b.header.selector.kind == "phones"
                      and phone in b.header.selector.phones]
             if not group:
-                raise IntraoralError(f"{target_path}: no block 'phone {phone}' to rewrite")
+                raise IntraoralError(f"{source}: no block 'phone {phone}' to rewrite")
             # the phone shares a block (phone p,b,m): add its own block after it, which overrides it
             after = _block_end(rules, group[-1], len(lines))
             new_lines = [f"phone {phone}              # tuned: refines 'phone {group[-1].header.text}' above"]
             for parameter, values in params.items():
-                value_text = _checked_values(target_path, phone, parameter, values)
+                value_text = _checked_values(source, phone, parameter, values, names)
                 line = f"  {parameter}  {'' if value_text.startswith('-') else ' '}{value_text}"
                 inherited = group[-1].targets.get(parameter)
                 if inherited is not None and inherited.onset is not None and inherited.resistance != 1.0:
@@ -986,7 +1032,7 @@ def rewrite_targets(path: str | os.PathLike | None,
             inserts.setdefault(after, []).extend(new_lines)
             continue
         for parameter, values in params.items():
-            new_values = _checked_values(target_path, phone, parameter, values)
+            new_values = _checked_values(source, phone, parameter, values, names)
             target = block.targets.get(parameter)
             if target is not None:
                 index = target.ref.line - 1
@@ -1002,15 +1048,14 @@ def rewrite_targets(path: str | os.PathLike | None,
     for after in sorted(inserts, reverse=True):
         lines[after:after] = inserts[after]
     new_text = "\n".join(lines)
-    parse_target_rules(target_path, new_text)
-    write_text_atomic(target_path, new_text)
-    _parse_cached.cache_clear()  # even within one timestamp tick, the next load sees the new values
-    forget_default_rules()
+    parse_target_rules(source, new_text, names)
+    return new_text
 
 
-def _checked_values(path: Path, phone: str, parameter: str, values) -> str:
-    """Validate ``(onset, offset_or_None)`` and format it as the rule file writes it."""
-    names = parameter_names()
+def _checked_values(path: Path, phone: str, parameter: str, values, names=None) -> str:
+    """Validate ``(onset, offset_or_None)`` and format it as the rule file writes it (``names``: the
+    parameters allowed, default the shipped articulator table's)."""
+    names = tuple(names) if names is not None else parameter_names()
     if parameter not in names:
         raise IntraoralError(f"{path}: unknown parameter {parameter!r}; expected one of {' '.join(names)}")
     onset, offset = values

@@ -19,7 +19,8 @@ the search's next best articulations, then pulled back towards the old targets u
 Every function takes the RuleSet it works with (``rules``; ``None``: the shipped rules): the CLI's
 ``--rules DIR`` reaches the table, the starting targets, the contexts' timing and consonant targets
 and the contact classes alike. The write step settles all vowels on RuleSets varied in memory
-(:meth:`rules.ruleset.RuleSet.with_targets`) and writes the file once (:func:`write_target_rows`).
+(:meth:`rules.ruleset.RuleSet.with_targets`) and writes the file once
+(:func:`rules.loader.write_tuned_targets`, shared with ``fit epg``).
 """
 
 from __future__ import annotations
@@ -394,17 +395,6 @@ def _clip_to_ranges(model, values: np.ndarray) -> np.ndarray:
     return np.clip(values, ranges[:, 0], ranges[:, 1])
 
 
-def target_file_to_write(rules=None) -> Path:
-    """The file ``fit formants --write`` writes: ``targets.rules`` in the ``--rules`` folder of
-    ``rules`` (a RuleSet), whether the folder has one or not (without one it is made from the shipped
-    file and the vowel rows), else the shipped ``rules/targets.rules`` (``rules`` ``None`` or the
-    shipped RuleSet)."""
-    from rules.ruleset import resolve
-
-    rules = resolve(rules)
-    return rules.folder / "targets.rules" if rules.folder is not None else rules.paths["targets.rules"]
-
-
 def vowel_rows(values: dict[str, np.ndarray]) -> dict[str, dict[str, tuple[float, None]]]:
     """``{vowel: {parameter: (onset, None)}}`` of articulations ``{vowel: [shape=(6,)]}``, rounded to
     the 3 decimals the rule file is written with (so what is checked is what is written)."""
@@ -523,34 +513,6 @@ def settle_vowel_targets(fits: list[VowelFit], model, rules=None, *,
     return vowel_rows(targets), notes
 
 
-def write_target_rows(rows: dict[str, dict[str, tuple[float, None]]], rules=None) -> Path:
-    """Write ``rows`` (:func:`settle_vowel_targets`) into :func:`target_file_to_write` of ``rules`` in
-    one step, and return that file. Only the values of the rows' parameter lines change (comments,
-    resistances, layout and every other line stay byte for byte); a ``--rules`` folder without a
-    ``targets.rules`` gets the file its rules were read from (the shipped one) with the new rows. The
-    new text is checked and written to a temporary file beside the target, then renamed onto it, so
-    an interrupted or failed run leaves the old file (or none) and never a half-written one."""
-    import shutil
-    import tempfile
-
-    from rules.loader import rewrite_targets
-    from rules.ruleset import resolve
-    from synth.atomic import write_bytes_atomic
-
-    rules = resolve(rules)
-    destination = target_file_to_write(rules)
-    source = rules.paths["targets.rules"]
-    if source == destination:
-        rewrite_targets(destination, rows)      # checked, then temp file + rename
-        return destination
-    with tempfile.TemporaryDirectory(prefix="intraoral-targets-") as draft_folder:
-        draft = Path(draft_folder) / "targets.rules"
-        shutil.copyfile(source, draft)
-        rewrite_targets(draft, rows)
-        write_bytes_atomic(destination, draft.read_bytes())
-    return destination
-
-
 def _what_breaks(broken: list[str], open_tract: bool, vowel: str) -> str:
     """A note's words for what a written vowel breaks: the /VCV/ consonants (``classes_hold``'s
     bare phone names) and the battery's entries, or its own tract closing."""
@@ -584,8 +546,9 @@ def run_fit_formants(args, rule_set=None) -> int:
     """The ``intraoral fit formants`` command. ``rule_set`` (a RuleSet; ``None``: shipped) gives every
     rule the fit uses: the formant table it aims at, the vowel targets it starts from, the timing and
     consonant targets of the contexts, the contact classes it keeps; ``--write`` writes the vowel rows
-    into :func:`target_file_to_write` once, at the end, and the report's "after" columns are what the
+    into :func:`rules.loader.target_file_to_write` once, at the end, and the report's "after" columns are what the
     file that was written gives (read again)."""
+    from rules.loader import target_file_to_write, write_tuned_targets
     from rules.ruleset import RuleSet, default_rules, forget_default_rules, resolve
     from synth.atomic import check_writable
     from synth.pipeline import _load_model
@@ -626,7 +589,7 @@ def run_fit_formants(args, rule_set=None) -> int:
         with warnings.catch_warnings():  # intermediate targets may overshoot; the written ones are checked
             warnings.simplefilter("ignore", TrajectoryClampWarning)
             rows, notes = settle_vowel_targets(fits, model, rules)
-        written = write_target_rows(rows, rules)
+        written = write_tuned_targets(rows, rules)
         if rules.folder is None:
             forget_default_rules()
             rewritten = default_rules()

@@ -99,3 +99,30 @@ def shared_dir() -> Path:
     if not SHARED.is_dir():
         pytest.skip("../shared (reference data) is absent")
     return SHARED
+
+
+def rules_folder_copy(folder: Path, *, with_targets: bool = True) -> Path:
+    """``folder`` made and filled with a copy of every rule file a ``--rules`` folder may replace
+    (``targets.rules`` left out unless ``with_targets``); returns ``folder``."""
+    import shutil
+
+    from rules.ruleset import FIXED_FILES, RULE_FILES, shipped_folder
+
+    folder.mkdir()
+    for name in RULE_FILES:
+        if name not in FIXED_FILES and (with_targets or name != "targets.rules"):
+            shutil.copyfile(shipped_folder() / name, folder / name)
+    return folder
+
+
+def assert_one_clear_line(result: CliResult, *expected: str) -> None:
+    """``result`` is a refusal of bad input: exit status 2, nothing on standard output, and one
+    ``intraoral: error: ...`` line on standard error, without a traceback, holding each of ``expected``."""
+    assert result.returncode == 2, result.stderr
+    assert result.stdout == ""
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("intraoral: error: ")
+    for part in expected:
+        assert part in lines[0], lines[0]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import assert_one_clear_line, rules_folder_copy
 from synth.types import TONGUE_PARAMETERS
 from synth.vowel_fit import battery_breaks, hvd_midpoint, knots_in_range, vcv_knots
 
@@ -62,20 +63,6 @@ FITTED = "eː"
 """The one vowel the CLI tests fit (with --quick: a few seconds)."""
 
 
-def _rules_folder(folder, *, with_targets: bool = True):
-    """A folder with a copy of every rule file a rules folder may replace (targets.rules left out
-    unless ``with_targets``)."""
-    import shutil
-
-    from rules.ruleset import FIXED_FILES, RULE_FILES, shipped_folder
-
-    folder.mkdir()
-    for name in RULE_FILES:
-        if name not in FIXED_FILES and (with_targets or name != "targets.rules"):
-            shutil.copyfile(shipped_folder() / name, folder / name)
-    return folder
-
-
 def _block_lines(rules, vowel: str) -> set[int]:
     """The 1-based line numbers of the plain ``phone VOWEL`` block of ``rules``' targets.rules."""
     block = next(b for b in rules.targets.blocks if b.header.is_plain and b.header.selector.kind == "phones"
@@ -120,7 +107,7 @@ def written(request, tmp_path_factory):
 
     folder = tmp_path_factory.mktemp(request.param) / "rules"
     if request.param == "own-targets":
-        _rules_folder(folder)
+        rules_folder_copy(folder)
         text = (folder / "targets.rules").read_text(encoding="utf-8")
         assert text.count("phone eː\n  JH   0.265\n") == 1
         (folder / "targets.rules").write_text(text.replace("phone eː\n  JH   0.265\n", "phone eː\n  JH   0.450\n"),
@@ -189,21 +176,10 @@ def test_the_fitted_vowel_is_closer_to_dirs_table_with_dirs_rewritten_rules(writ
     assert report_before > shipped_error + 0.02
 
 
-def _assert_one_clear_line(result, *expected: str) -> None:
-    assert result.returncode == 2
-    assert result.stdout == ""
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("intraoral: error: ")
-    for part in expected:
-        assert part in lines[0], lines[0]
-
-
 def test_fit_formants_with_a_missing_rules_folder_says_so_in_one_line(tmp_path, cli):
     missing = tmp_path / "no-such-folder"
     result = cli("fit", "formants", "--vowels", FITTED, "--quick", "--write", "--rules", str(missing))
-    _assert_one_clear_line(result, f"{missing}: --rules expects a folder")
+    assert_one_clear_line(result, f"{missing}: --rules expects a folder")
     assert not missing.exists()
 
 
@@ -214,7 +190,7 @@ def test_fit_formants_with_a_missing_rules_folder_says_so_in_one_line(tmp_path, 
 ])
 def test_fit_formants_with_a_broken_rule_file_in_dir_names_file_line_column_and_writes_nothing(
         tmp_path, cli, name, old, new, column_of):
-    folder = _rules_folder(tmp_path / "rules")
+    folder = rules_folder_copy(tmp_path / "rules")
     text = (folder / name).read_text(encoding="utf-8")
     at = text.index(old)
     broken = text[:at] + new + text[at + len(old):]
@@ -225,7 +201,7 @@ def test_fit_formants_with_a_broken_rule_file_in_dir_names_file_line_column_and_
     targets_before = (folder / "targets.rules").read_bytes()
     files_before = sorted(p.name for p in folder.iterdir())
     result = cli("fit", "formants", "--vowels", FITTED, "--quick", "--write", "--rules", str(folder))
-    _assert_one_clear_line(result, f"{folder / name}:{line}:{column}:")
+    assert_one_clear_line(result, f"{folder / name}:{line}:{column}:")
     assert (folder / "targets.rules").read_bytes() == targets_before
     assert sorted(p.name for p in folder.iterdir()) == files_before
 
@@ -235,7 +211,7 @@ def test_an_interrupted_fit_formants_write_leaves_dirs_targets_rules_as_it_was(t
     and before they are settled: nothing of the run reaches DIR."""
     import synth.vowel_fit
 
-    folder = _rules_folder(tmp_path / "rules")
+    folder = rules_folder_copy(tmp_path / "rules")
     targets_before = (folder / "targets.rules").read_bytes()
     files_before = sorted(p.name for p in folder.iterdir())
     calls = []
@@ -257,16 +233,15 @@ def test_an_interrupted_fit_formants_write_leaves_dirs_targets_rules_as_it_was(t
 
 
 @pytest.mark.parametrize("with_targets", [True, False])
-def test_write_target_rows_replaces_the_file_at_once_so_an_interruption_at_the_rename_changes_nothing(
+def test_write_tuned_targets_replaces_the_file_at_once_so_an_interruption_at_the_rename_changes_nothing(
         tmp_path, monkeypatch, with_targets):
     import os
 
-    from rules.loader import target_table
+    from rules.loader import target_file_to_write, target_table, write_tuned_targets
     from rules.ruleset import RuleSet, shipped_folder
-    from synth.vowel_fit import target_file_to_write, write_target_rows
 
     assert target_file_to_write(None) == shipped_folder() / "targets.rules"   # without --rules: the shipped file
-    folder = _rules_folder(tmp_path / "rules", with_targets=with_targets)
+    folder = rules_folder_copy(tmp_path / "rules", with_targets=with_targets)
     rules = RuleSet.load(folder)
     destination = target_file_to_write(rules)
     assert destination == folder / "targets.rules"      # with or without one there: never the shipped file
@@ -282,14 +257,14 @@ def test_write_target_rows_replaces_the_file_at_once_so_an_interruption_at_the_r
 
     monkeypatch.setattr(os, "replace", replace)
     with pytest.raises(KeyboardInterrupt):
-        write_target_rows(rows, rules)
+        write_tuned_targets(rows, rules)
     assert sorted(p.name for p in folder.iterdir()) == files_before   # no temporary file left beside it
     if with_targets:
         assert destination.read_bytes() == before
     else:
         assert not destination.exists()
     monkeypatch.setattr(os, "replace", real_replace)
-    assert write_target_rows(rows, rules) == destination
+    assert write_tuned_targets(rows, rules) == destination
     assert target_table(RuleSet.load(folder))[FITTED]["JH"] == (0.3, None)
 
 
@@ -301,7 +276,7 @@ def test_the_write_steps_checks_use_the_rules_folders_consonant_targets(tmp_path
     from synth.model import load_model
     from synth.vowel_fit import context_classes_ok
 
-    folder = _rules_folder(tmp_path / "rules")
+    folder = rules_folder_copy(tmp_path / "rules")
     text = (folder / "targets.rules").read_text(encoding="utf-8")
     assert text.count("phone t\n  JH   0.235            resist 1.00\n  TB   1.019            resist 0.85\n"
                       "  TD   -0.185           resist 0.85\n  TT   0.876") == 1
