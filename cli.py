@@ -554,9 +554,8 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--quick", action="store_true",
                    help="a lighter search for quick looks (the /VCV/ search: steps 0.4 down to 0.05; over all "
                         "contexts: the first two steps and a tenth of the seeded candidates)")
-    p.add_argument("--write", action="store_true", help="write the tuned targets into the target rule file "
-                   "(--rules DIR's targets.rules when it has one, else the shipped one)")
-    add_rules_argument(p)
+    add_tuner_write_arguments(p, "the tuned targets", "the tuning starts from its targets.rules, times the "
+                              "contexts with its durations.rules and lags.rules, keeps its contacts.rules classes")
     p.add_argument("-o", "--output", metavar="FILE.json", help="also write the report as JSON")
     p.set_defaults(run=run_fit_epg)
 
@@ -566,12 +565,8 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--model", metavar="FILE", help="model file (default: the shipped speaker)")
     p.add_argument("--quick", action="store_true", help="a lighter search for quick looks: a third of the "
                    "seeded random draws and the grid steps 0.2 and 0.05 only (under half the candidates)")
-    p.add_argument("--write", action="store_true", help="write the tuned vowel rows into --rules DIR's "
-                   "targets.rules (made there from the shipped one when DIR has none; the shipped file is never "
-                   "touched then), else into the shipped rules/targets.rules; once, at the end, atomically")
-    p.add_argument("--rules", metavar="DIR", help="folder of rule files; each one found there replaces the "
-                   "shipped one: the fit aims at its vowel_formants.tsv, starts from its targets.rules, keeps "
-                   "its contacts.rules classes")
+    add_tuner_write_arguments(p, "the tuned vowel rows", "the fit aims at its vowel_formants.tsv, starts from "
+                              "its targets.rules, keeps its contacts.rules classes")
     p.set_defaults(run=run_fit_formants)
 
     fit.set_defaults(run=_missing_subcommand(fit, "fit command"))
@@ -587,6 +582,17 @@ def register_fit(sub, parent) -> None:
     p.add_argument("--tw0", type=finite_number, default=None, help="TW = TW0 + k*TD: TW0 (default from ema module)")
     p.add_argument("--tw-k", type=finite_number, default=None, help="TW = TW0 + k*TD: k < 0 (default from ema module)")
     p.set_defaults(run=run_ema)
+
+
+def add_tuner_write_arguments(parser: argparse.ArgumentParser, written: str, taken_from_dir: str) -> None:
+    """``--write`` and ``--rules DIR`` of a tuner (``fit epg``, ``fit formants``; both write through
+    :func:`rules.loader.write_tuned_targets`): ``written`` names what is written, ``taken_from_dir``
+    what the tuner takes from DIR."""
+    parser.add_argument("--write", action="store_true", help=f"write {written} into --rules DIR's targets.rules "
+                        "(made there from the shipped one when DIR has none; the shipped file is never touched "
+                        "then), else into the shipped rules/targets.rules; once, at the end, atomically")
+    parser.add_argument("--rules", metavar="DIR", help="folder of rule files; each one found there replaces the "
+                        f"shipped one: {taken_from_dir}")
 
 
 def _load_model_option(args):

@@ -625,12 +625,14 @@ def tune_over_battery(phones: list[str], natural: dict, model, *, vowels=None, r
                       quick: bool = False, write: bool = False, progress=None,
                       frames_per_window: int = FRAMES_PER_WINDOW):
     """``intraoral fit epg`` over all contexts: tune each phone (or named context block) in turn (the
-    next one sees the previous one's written targets when ``write``); returns the
-    :class:`synth.tuning.TuningReport`. ``natural`` {phone: reference probabilities [shape=(62,)]};
-    ``vowels``: only the /VCV/ contexts of these long vowels (and /aCa/); ``rules`` a RuleSet
-    (``None``: shipped), whose ``targets.rules`` ``write`` rewrites; ``progress(line)`` hears what is
-    being tuned; ``frames_per_window`` window frames of each occurrence are judged (a large number:
-    every one, slower)."""
+    next one sees the previous ones' tuned targets when ``write``: carried in a RuleSet varied in
+    memory); returns the :class:`synth.tuning.TuningReport`. ``natural`` {phone: reference
+    probabilities [shape=(62,)]}; ``vowels``: only the /VCV/ contexts of these long vowels (and
+    /aCa/); ``rules`` a RuleSet (``None``: shipped) gives the timing, targets and contact classes;
+    ``write`` writes the tuned rows once, at the end, into
+    :func:`rules.loader.target_file_to_write` (:func:`rules.loader.write_tuned_targets`);
+    ``progress(line)`` hears what is being tuned; ``frames_per_window`` window frames of each
+    occurrence are judged (a large number: every one, slower)."""
     from synth.tuning import CONTACT_THRESHOLD, TuningReport
 
     from synth.contacts import LONG_VOWELS, context_battery
@@ -645,18 +647,18 @@ def tune_over_battery(phones: list[str], natural: dict, model, *, vowels=None, r
             if not is_phone(v) or v not in LONG_VOWELS:
                 raise IntraoralError(f"--vowels: {v!r} is not one of the long vowels {' '.join(LONG_VOWELS)}")
         contexts = context_battery(vowels=list(vowels), asymmetric=(), words=())   # and /aCa/, the reported error
-    from rules.loader import load_target_rules, rewrite_targets
+    from rules.loader import write_tuned_targets
     from rules.ruleset import resolve
+    from synth.ema import parameter_ranges
 
-    rule_set = resolve(rules)
-    target_path = rule_set.paths["targets.rules"]
+    rules = resolve(rules)
+    tuned_rows: dict[str, dict[str, tuple[float, float | None]]] = {}
+    rule_set = rules
     results = []
     for phone in phones:
         if progress is not None:
             progress(f"tuning /{phone}/ over all contexts ...")
-        from synth.ema import parameter_ranges
-
-        targets = load_target_rules(target_path) if write else rule_set.targets
+        targets = rule_set.targets
         problem = build_problem(phone, contexts=contexts, targets=targets, rule_set=rule_set,
                                 ranges=parameter_ranges(model), frames_per_window=frames_per_window)
         patterns = {p: v >= CONTACT_THRESHOLD for p, v in natural.items()
@@ -668,10 +670,12 @@ def tune_over_battery(phones: list[str], natural: dict, model, *, vowels=None, r
                                                             targets=targets, rule_set=rule_set)
         results.append(result)
         if write:
-            rewrite_targets(target_path, {phone: {name: (float(a), None if b is None else float(b))
-                                                  for name, (a, b) in result.tuned.items()}})
+            tuned_rows[phone] = {name: (float(a), None if b is None else float(b))
+                                 for name, (a, b) in result.tuned.items()}
+            rule_set = rules.with_targets(tuned_rows)
     text = context_report(results)
     if write:
+        target_path = write_tuned_targets(tuned_rows, rules)
         text += f"\nwrote the tuned targets of {', '.join(phones)} to {target_path}\n"
     data = {"parameters": list(PARAMETERS), "phones": [
         {"phone": r.phone, "start": {k: list(v) for k, v in r.start.items()},

@@ -110,9 +110,10 @@ def _class_of(phone: str, rules=None):
     return None if rule is None else rule.contact_class
 
 
-def has_contact_class(phone: str) -> bool:
-    """Whether ``phone`` has a contact class in ``contacts.rules`` (without context)."""
-    return _class_of(phone) is not None
+def has_contact_class(phone: str, rules=None) -> bool:
+    """Whether ``phone`` has a contact class (without context) in the ``contacts.rules`` of ``rules``
+    (a RuleSet; ``None``: shipped)."""
+    return _class_of(phone, rules) is not None
 
 
 def class_violations(phone: str, contacts: np.ndarray, layout: ElectrodeLayout, rules=None) -> np.ndarray:
@@ -236,14 +237,16 @@ class TuningResult:
     """Where the search was re-centred when the class was out of reach of the start (else None)."""
 
 
-def score_contacts(phone: str, contacts: np.ndarray, reference: np.ndarray, layout: ElectrodeLayout) -> PatternScore:
-    """Missing/false contacts of one pattern [shape=(62,)] against a boolean reference [shape=(62,)]."""
+def score_contacts(phone: str, contacts: np.ndarray, reference: np.ndarray, layout: ElectrodeLayout,
+                   rules=None) -> PatternScore:
+    """Missing/false contacts of one pattern [shape=(62,)] against a boolean reference [shape=(62,)],
+    and whether it keeps ``phone``'s class in ``rules``' contacts.rules (a RuleSet; ``None``: shipped)."""
     contacts = np.asarray(contacts, dtype=bool)
     cog, lat = cog_lat(contacts[None], layout)
     return PatternScore(missing=int(np.count_nonzero(reference & ~contacts)),
                         false=int(np.count_nonzero(contacts & ~reference)),
                         cog=float(cog[0]), lat=float(lat[0]),
-                        class_ok=bool(contact_class_ok(phone, contacts[None], layout)[0]),
+                        class_ok=bool(contact_class_ok(phone, contacts[None], layout, rules)[0]),
                         pattern=pattern_text(contacts, layout))
 
 
@@ -257,11 +260,12 @@ def _grid_candidates(centre: np.ndarray, points: int, step: float, low: np.ndarr
 def tune_articulation(phone: str, start: np.ndarray, reference: np.ndarray, evaluate: Evaluator,
                       layout: ElectrodeLayout, *, ranges: tuple[np.ndarray, np.ndarray] | None = None,
                       span: float = SEARCH_SPAN, levels=SEARCH_LEVELS, keep_class: bool = True,
-                      robust_mm: float = ROBUST_STEP) -> TuningResult:
+                      robust_mm: float = ROBUST_STEP, rules=None) -> TuningResult:
     """Search activations within ``start`` +- ``span`` minimising missing + false contacts.
 
     start [shape=(6,)]; reference [shape=(62,)] bool (natural contact); ``evaluate`` maps a batch of
-    activations to contacts; ``ranges`` (min, max) per parameter bound the search as well.
+    activations to contacts; ``ranges`` (min, max) per parameter bound the search as well; ``rules``
+    (a RuleSet; ``None``: shipped) gives the contact classes.
     Ranking per candidate: class violations (when ``keep_class``), then error, then distance to start.
     In the last step a candidate whose class breaks when any parameter moves by ``robust_mm``
     (activation units, despite the name kept short) ranks after those whose class survives it, so a
@@ -282,12 +286,12 @@ def tune_articulation(phone: str, start: np.ndarray, reference: np.ndarray, eval
         contacts = np.asarray(evaluate(candidates), dtype=bool)
         evaluations += len(candidates)
         error = np.count_nonzero(contacts != reference[None], axis=1)
-        penalty = class_violations(phone, contacts, layout) if keep_class else np.zeros_like(error)
+        penalty = class_violations(phone, contacts, layout, rules) if keep_class else np.zeros_like(error)
         distance = np.linalg.norm(candidates - start[None], axis=1)
         order = np.lexsort((distance, error, penalty))
         if keep_class and robust_mm > 0 and level == len(levels) - 1:
             order, checked = _robust_first(phone, candidates, order, penalty, evaluate, layout, robust_mm,
-                                           low, high)
+                                           low, high, rules=rules)
             evaluations += checked
         choice = order[0]
         key = (int(penalty[choice]), int(error[choice]), float(distance[choice]))
@@ -296,12 +300,12 @@ def tune_articulation(phone: str, start: np.ndarray, reference: np.ndarray, eval
     start_contacts = np.asarray(evaluate(start[None]), dtype=bool)[0]
     tuned_contacts = np.asarray(evaluate(best[None]), dtype=bool)[0]
     return TuningResult(phone=phone, start=start, tuned=best,
-                        before=score_contacts(phone, start_contacts, reference, layout),
-                        after=score_contacts(phone, tuned_contacts, reference, layout),
+                        before=score_contacts(phone, start_contacts, reference, layout, rules),
+                        after=score_contacts(phone, tuned_contacts, reference, layout, rules),
                         evaluations=evaluations + 2, reference_pattern=pattern_text(reference, layout))
 
 
-def _robust_first(phone, candidates, order, penalty, evaluate, layout, delta, low, high, batch=32):
+def _robust_first(phone, candidates, order, penalty, evaluate, layout, delta, low, high, batch=32, rules=None):
     """Reorder ``order`` so the best candidate whose class survives +-delta on every parameter comes first."""
     eye = np.eye(candidates.shape[1])
     offsets = np.vstack([eye * delta, -eye * delta])                     # (12, 6)
@@ -310,7 +314,7 @@ def _robust_first(phone, candidates, order, penalty, evaluate, layout, delta, lo
     for first in range(0, min(len(keeping), 8 * batch), batch):
         chunk = keeping[first:first + batch]
         probes = np.clip(candidates[chunk][:, None, :] + offsets[None], low, high).reshape(-1, candidates.shape[1])
-        ok = contact_class_ok(phone, np.asarray(evaluate(probes), dtype=bool), layout).reshape(len(chunk), -1)
+        ok = contact_class_ok(phone, np.asarray(evaluate(probes), dtype=bool), layout, rules).reshape(len(chunk), -1)
         checked += len(probes)
         robust = np.flatnonzero(ok.all(axis=1))
         if robust.size:
@@ -334,13 +338,14 @@ def _rounds(phone, start, reference, evaluate, layout, rounds, options):
 
 def nearest_class_keeping(phone: str, start: np.ndarray, evaluate: Evaluator, layout: ElectrodeLayout,
                           ranges: tuple[np.ndarray, np.ndarray], *, samples: int = SEEK_SAMPLES,
-                          seed: int = 0) -> np.ndarray | None:
-    """The activations closest to ``start`` that keep ``phone``'s contact class, among ``samples``
-    seeded uniform draws in ``ranges`` (evaluated in batches); ``None`` when no draw keeps it."""
+                          seed: int = 0, rules=None) -> np.ndarray | None:
+    """The activations closest to ``start`` that keep ``phone``'s contact class (of ``rules``, a
+    RuleSet; ``None``: shipped), among ``samples`` seeded uniform draws in ``ranges`` (evaluated in
+    batches); ``None`` when no draw keeps it."""
     rng = np.random.default_rng(seed)
     low, high = (np.asarray(r, dtype=np.float64) for r in ranges)
     draws = low + rng.random((samples, len(PARAMETERS))) * (high - low)
-    ok = contact_class_ok(phone, np.asarray(evaluate(draws), dtype=bool), layout)
+    ok = contact_class_ok(phone, np.asarray(evaluate(draws), dtype=bool), layout, rules)
     if not ok.any():
         return None
     keeping = draws[ok]
@@ -355,7 +360,8 @@ def tune_in_rounds(phone: str, start: np.ndarray, reference: np.ndarray, evaluat
 
     When the class is kept (``keep_class``) but no round reaches it and ``seek`` is on, the search is
     re-centred on :func:`nearest_class_keeping` and run again from there (``recentred`` in the result).
-    The result's ``start``/``before`` are those of the original start, ``tuned``/``after`` of the end."""
+    The result's ``start``/``before`` are those of the original start, ``tuned``/``after`` of the end.
+    ``options`` go to :func:`tune_articulation` (``rules`` among them: the RuleSet of the classes)."""
     if rounds < 1:
         raise IntraoralError(f"--rounds {rounds}: expected at least 1")
     start = np.asarray(start, dtype=np.float64)
@@ -363,7 +369,7 @@ def tune_in_rounds(phone: str, start: np.ndarray, reference: np.ndarray, evaluat
     recentred = None
     if seek and options.get("keep_class", True) and not result.after.class_ok:
         ranges = options.get("ranges") or (-np.ones(6), np.ones(6))
-        recentred = nearest_class_keeping(phone, start, evaluate, layout, ranges)
+        recentred = nearest_class_keeping(phone, start, evaluate, layout, ranges, rules=options.get("rules"))
         evaluations += SEEK_SAMPLES
         if recentred is not None:
             _, result, more = _rounds(phone, recentred, reference, evaluate, layout, rounds, options)
@@ -646,13 +652,19 @@ def tune_epg(phones: Sequence[str], *, vowel: str | None = None, vowels: Sequenc
     With ``vowel`` at the midpoint of the one /VCV/ unit (the paper's search; ``keep_classes`` and
     ``seek`` as described in the module docstring), else over every context of the contact-class
     battery (``vowels``: only the /VCV/ contexts of these long vowels; :mod:`synth.context_tuning`).
-    ``rules`` (a RuleSet; ``None``: shipped) gives the trajectories; ``write`` rewrites its
-    ``targets.rules``. ``progress(line)`` hears what is being tuned. Raises IntraoralError for bad input.
+    ``rules`` (a RuleSet; ``None``: shipped) gives every rule the tuning uses: the timing and targets
+    of the trajectories and the contact classes kept. ``write`` writes the tuned targets into
+    :func:`rules.loader.target_file_to_write` of ``rules`` (a ``--rules`` folder's targets.rules, made
+    from the shipped one when the folder has none; the shipped file only without a folder), once, at
+    the end, atomically. ``progress(line)`` hears what is being tuned. Raises IntraoralError for bad
+    input, before any search.
     """
+    from rules.ruleset import resolve
     from synth.ema import parameter_ranges
     from synth.model import load_model
     from synth.phoneset import is_phone
 
+    rules = resolve(rules)
     if rounds < 1:
         raise IntraoralError(f"--rounds {rounds}: expected at least 1")
     phones = list(phones)
@@ -660,9 +672,7 @@ def tune_epg(phones: Sequence[str], *, vowel: str | None = None, vowels: Sequenc
         raise IntraoralError("--phones: expected a comma-separated list of consonants, e.g. t,d,n,s,l,k")
     blocks = set()
     if vowel is None:      # over all contexts a context block (phone d / [vowel back] _ as NAME) can be tuned too
-        from rules.ruleset import resolve
-
-        blocks = {b.ref.name for b in resolve(rules).targets.blocks if b.ref.name}
+        blocks = {b.ref.name for b in rules.targets.blocks if b.ref.name}
     for p in phones:
         if not is_phone(p) and p not in blocks:
             raise IntraoralError(f"--phones: unknown phone {p!r}" + (" (nor a target block's name)" if blocks else ""))
@@ -670,12 +680,17 @@ def tune_epg(phones: Sequence[str], *, vowel: str | None = None, vowels: Sequenc
         raise IntraoralError(f"--vowel: unknown phone {vowel!r}")
     if vowel is None and not (keep_classes and seek):
         raise IntraoralError("--no-classes and --no-seek belong to the one-/VCV/ search: give --vowel V")
+    if write:   # what would stop the write fails before the search
+        from rules.loader import target_file_to_write
+        from synth.atomic import check_writable
+
+        check_writable(target_file_to_write(rules))
     reference_path = Path(reference) if reference else DEFAULT_REFERENCE
     if model is None or isinstance(model, (str, os.PathLike)):
         model = load_model(model) if model is not None else load_model()
     layout = ElectrodeLayout.of_model(model)
     natural = read_reference(reference_path, layout)
-    absent = [p for p in phones if p not in blocks and p not in natural and not has_contact_class(p)]
+    absent = [p for p in phones if p not in blocks and p not in natural and not has_contact_class(p, rules)]
     if absent:
         raise IntraoralError(f"{reference_path}: no reference pattern for {', '.join(absent)} "
                              f"(has {', '.join(sorted(natural))}; without one a phone needs a contact class)")
@@ -700,13 +715,10 @@ def tune_epg(phones: Sequence[str], *, vowel: str | None = None, vowels: Sequenc
         bounds = (np.maximum(ranges[0], reach_low[i]), np.minimum(ranges[1], reach_high[i]))
         results.append(tune_in_rounds(phone, start, natural[phone] >= CONTACT_THRESHOLD, evaluate, layout,
                                       rounds=rounds, ranges=bounds, levels=levels,
-                                      keep_class=keep_classes, seek=seek))
+                                      keep_class=keep_classes, seek=seek, rules=rules))
     note = ""
     if write:
-        from rules.loader import rewrite_targets
-        from rules.ruleset import resolve
-
-        target_path = resolve(rules).paths["targets.rules"]
+        from rules.loader import write_tuned_targets
 
         if class_only:
             note += (f"\nnot written (no natural pattern, tuned by contact class alone): "
@@ -715,13 +727,13 @@ def tune_epg(phones: Sequence[str], *, vowel: str | None = None, vowels: Sequenc
         if results_written:
             changes, achieved = targets_for_midpoints({r.phone: r.tuned for r in results_written}, vowel,
                                                       rules=rules)
-            rewrite_targets(target_path, changes)
+            target_path = write_tuned_targets(changes, rules)
             gaps = ""
             for r in results_written:  # report what the rewritten rules give, not the search's own optimum
                 gap = float(np.max(np.abs(achieved[r.phone] - r.tuned)))
                 r.tuned = achieved[r.phone]
                 r.after = score_contacts(r.phone, evaluate(r.tuned[None])[0],
-                                         natural[r.phone] >= CONTACT_THRESHOLD, layout)
+                                         natural[r.phone] >= CONTACT_THRESHOLD, layout, rules)
                 gaps += f"  {r.phone}: max |midpoint - searched optimum| = {gap:.4f}\n"
             note = (f"\nwrote the tuned targets of {', '.join(r.phone for r in results_written)} to "
                     f"{target_path}; 'after' and 'tuned' are the /{vowel}C{vowel}/ "
