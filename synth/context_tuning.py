@@ -123,14 +123,16 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
     then the occurrences are those of its phones whose frames that block moves (:func:`find_block`).
     ``resistance`` {parameter: R} replaces the block's resistances (the knots are recomputed from the
     vowel track: ``R * target + (1 - R) * track``). ``ranges`` (lowest, highest) [shape=(6,)] bound
-    the phone's knots (default the model's parameter ranges: the jaw never closes past occlusion)."""
-    from rules.loader import load_target_rules
+    the phone's knots (default the model's parameter ranges: the jaw never closes past occlusion).
+    ``rule_set`` (a RuleSet; ``None``: shipped) gives the timing, and the targets and contact classes
+    where ``targets`` (TargetRules) and ``contact_rules`` are not given."""
+    from rules.ruleset import resolve
     from synth.contacts import (ANCHOR_VOWEL, RATES, battery_timeline, context_battery, load_contact_rules,
                                 window_frames)
     from synth.trajectory import TrajectoryClampWarning, half_cosine, piece_table, timeline_slots
 
     contact_rules = contact_rules or load_contact_rules(rule_set)
-    target_rules = targets or load_target_rules()
+    target_rules = targets or resolve(rule_set).targets
     if ranges is None:
         from synth.ema import parameter_ranges
         from synth.model import load_model

@@ -171,3 +171,23 @@ def test_fit_epg_judges_the_contact_class_of_dirs_contacts_rules(tmp_path, share
     done = run_cli("fit", "epg", "--phones", "m", "--vowel", "a", "--quick", "-q", "--rules", str(folder))
     assert done.returncode == 0, done.stderr
     assert any(line.startswith("m ") for line in done.stdout.splitlines())
+
+
+def test_a_context_problem_of_a_rules_folder_starts_from_its_targets_without_being_handed_them(tmp_path):
+    """``build_problem(rule_set=DIR's rules)`` alone takes /t/'s targets and base frames from DIR (it
+    used to read the shipped targets.rules unless ``targets`` was given too)."""
+    from rules.ruleset import RuleSet
+    from synth.context_tuning import build_problem
+    from synth.contacts import context_battery
+
+    folder = rules_folder_copy(tmp_path / "rules")
+    path = folder / "targets.rules"
+    path.write_text(path.read_text(encoding="utf-8").replace("phone t\n  JH   0.235", "phone t\n  JH   0.135"),
+                    encoding="utf-8")
+    rules = RuleSet.load(folder)
+    contexts = context_battery(consonants=("t",), vowels=("ɑː",), asymmetric=(), words=())
+    problem = build_problem("t", contexts=contexts, rates=(1.0,), rule_set=rules)
+    handed = build_problem("t", contexts=contexts, rates=(1.0,), rule_set=rules, targets=rules.targets)
+    shipped = build_problem("t", contexts=contexts, rates=(1.0,))
+    assert problem.targets["JH"][0] == 0.135 and shipped.targets["JH"][0] == 0.235
+    assert (problem.base == handed.base).all() and not (problem.base == shipped.base).all()
