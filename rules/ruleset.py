@@ -92,6 +92,14 @@ class RuleSet:
         paths = _paths(folder)
         return _parse_all(None if folder is None else Path(folder), paths)
 
+    def read_again(self) -> "RuleSet":
+        """The rules of the same folder (or the shipped ones) read from disk again, e.g. after a
+        tuner's ``--write`` changed a file this RuleSet was read from."""
+        if self.folder is None:
+            forget_default_rules()
+            return default_rules()
+        return RuleSet.load(self.folder)
+
     def with_targets(self, changes: Mapping[str, Mapping[str, tuple[float, float | None]]]) -> "RuleSet":
         """A new RuleSet whose plain ``phone X`` target blocks give the values of ``changes``.
 

@@ -725,11 +725,12 @@ def tune_epg(phones: Sequence[str], *, vowel: str | None = None, vowels: Sequenc
                      f"{', '.join(class_only)}\n")
         results_written = [r for r in results if r.phone not in class_only]
         if results_written:
-            changes, achieved = targets_for_midpoints({r.phone: r.tuned for r in results_written}, vowel,
-                                                      rules=rules)
+            changes, _ = targets_for_midpoints({r.phone: r.tuned for r in results_written}, vowel, rules=rules)
             target_path = write_tuned_targets(changes, rules)
+            written = [r.phone for r in results_written]
+            achieved = dict(zip(written, vcv_midpoints(written, vowel, rules.read_again())))
             gaps = ""
-            for r in results_written:  # report what the rewritten rules give, not the search's own optimum
+            for r in results_written:  # report what the rewritten file gives, not the search's own optimum
                 gap = float(np.max(np.abs(achieved[r.phone] - r.tuned)))
                 r.tuned = achieved[r.phone]
                 r.after = score_contacts(r.phone, evaluate(r.tuned[None])[0],

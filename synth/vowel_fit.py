@@ -549,7 +549,7 @@ def run_fit_formants(args, rule_set=None) -> int:
     into :func:`rules.loader.target_file_to_write` once, at the end, and the report's "after" columns are what the
     file that was written gives (read again)."""
     from rules.loader import target_file_to_write, write_tuned_targets
-    from rules.ruleset import RuleSet, default_rules, forget_default_rules, resolve
+    from rules.ruleset import resolve
     from synth.atomic import check_writable
     from synth.pipeline import _load_model
 
@@ -590,11 +590,7 @@ def run_fit_formants(args, rule_set=None) -> int:
             warnings.simplefilter("ignore", TrajectoryClampWarning)
             rows, notes = settle_vowel_targets(fits, model, rules)
         written = write_tuned_targets(rows, rules)
-        if rules.folder is None:
-            forget_default_rules()
-            rewritten = default_rules()
-        else:
-            rewritten = RuleSet.load(rules.folder)
+        rewritten = rules.read_again()
         measured = {f.vowel: static_formants(model, hvd_midpoint(f.vowel, rewritten)[0][None, :], f.vowel,
                                              rules=rewritten)[0] for f in fits}
     print(report_table(fits, measured))

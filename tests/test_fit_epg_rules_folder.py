@@ -56,17 +56,26 @@ def target_writes(monkeypatch):
 @pytest.mark.parametrize("with_targets", [False, True], ids=["dir-without-targets", "dir-with-targets"])
 def test_fit_epg_vcv_write_changes_only_the_tuned_phones_rows_of_dirs_targets_rules(
         tmp_path, shared_dir, target_writes, with_targets):
-    from rules.ruleset import shipped_folder
+    import numpy as np
+
+    from rules.ruleset import RuleSet, shipped_folder
+    from synth.tuning import vcv_midpoints
 
     shipped = _shipped_rule_bytes()
     folder = rules_folder_copy(tmp_path / "rules", with_targets=with_targets)
     others = {p.name: p.read_bytes() for p in folder.iterdir() if p.name != "targets.rules"}
-    done = run_cli("fit", "epg", "--phones", "l", "--vowel", "a", "--quick", "--write", "-q", "--rules", str(folder))
+    report = tmp_path / "report.json"
+    done = run_cli("fit", "epg", "--phones", "l", "--vowel", "a", "--quick", "--write", "-q", "--rules", str(folder),
+                   "-o", str(report))
     assert done.returncode == 0, done.stderr
     assert _shipped_rule_bytes() == shipped
     written = folder / "targets.rules"
     assert f"wrote the tuned targets of l to {written};" in done.stdout
-    assert target_writes == [str(written)]                 # once, and never the shipped file
+    assert target_writes == [str(written), str(report)]     # the targets once, and never the shipped file
+    # 'tuned' is the /ala/ midpoint of the file as written (l's TD lands on a bound: written with
+    # 4 decimals, 3e-5 from the value the secant steps held in memory)
+    tuned = json.loads(report.read_text(encoding="utf-8"))["phones"][0]["tuned"]
+    np.testing.assert_allclose(tuned, vcv_midpoints(["l"], "a", RuleSet.load(folder))[0], atol=1.5e-6)
     start = (shipped_folder() / "targets.rules").read_text(encoding="utf-8")
     changed = _changed_lines(start, written.read_text(encoding="utf-8"))
     assert changed and changed <= _block_lines("l")
