@@ -200,3 +200,29 @@ def test_a_context_problem_of_a_rules_folder_starts_from_its_targets_without_bei
     shipped = build_problem("t", contexts=contexts, rates=(1.0,))
     assert problem.targets["JH"][0] == 0.135 and shipped.targets["JH"][0] == 0.235
     assert (problem.base == handed.base).all() and not (problem.base == shipped.base).all()
+
+
+def test_ctrl_c_before_the_last_phone_of_a_fit_epg_write_leaves_dir_as_it_was(tmp_path, shared_dir, monkeypatch):
+    """Interrupted when the second phone's search starts, after the first one (d-after-back) was
+    tuned and moved: nothing of the run reaches DIR (the file used to be rewritten after each phone)."""
+    import synth.context_tuning
+
+    shipped = _shipped_rule_bytes()
+    folder = rules_folder_copy(tmp_path / "rules")
+    before = sorted((p.name, p.read_bytes()) for p in folder.iterdir())
+    started = []
+    real_build_problem = synth.context_tuning.build_problem
+
+    def interrupted_at_the_second_phone(phone, **options):
+        started.append(phone)
+        if phone == "r":
+            raise KeyboardInterrupt
+        return real_build_problem(phone, **options)
+
+    monkeypatch.setattr(synth.context_tuning, "build_problem", interrupted_at_the_second_phone)
+    result = run_cli("fit", "epg", "--phones", "d-after-back,r", "--vowels", "oː", "--quick", "--write", "-q",
+                     "--rules", str(folder))
+    assert result.returncode == 130 and "Traceback" not in result.stderr
+    assert started[0] == "d-after-back" and started[-1] == "r"      # the first phone was tuned and checked
+    assert sorted((p.name, p.read_bytes()) for p in folder.iterdir()) == before
+    assert _shipped_rule_bytes() == shipped
