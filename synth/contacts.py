@@ -385,7 +385,7 @@ class PhoneCheck:
     release: float | None = None
     """The end of the phone's articulation (s): a stop's release, else its end."""
     begin: float | None = None
-    """The start of the phone's articulation (s): the release of a stop before it, else its start."""
+    """The start of the phone's articulation (s)."""
 
     @property
     def held(self) -> bool:
@@ -413,8 +413,8 @@ def check_timeline(timeline, times_s: np.ndarray, contacts: np.ndarray, grid: Gr
     (``times_s`` [shape=(n,)] s, ``contacts`` [shape=(n, 62)] bool); ``phones`` limits the check to
     those timeline indices. A rule's window is a fraction of the phone's articulation, the interval
     the trajectories reach its targets in (:func:`synth.timing.articulatory_intervals` with
-    ``rule_set``'s formants.rules): a stop's from its start to its release (its VOT before its end),
-    a phone after a stop's from that release to its end."""
+    ``rule_set``'s formants.rules): from its start to its release (a stop's VOT before its end, every
+    other phone's end)."""
     from synth.timing import articulatory_intervals
     from synth.trajectory import timeline_slots
 

@@ -240,15 +240,13 @@ def release_times(timeline: Timeline, rules=None) -> np.ndarray:
 
 
 def articulatory_intervals(timeline: Timeline, rules=None) -> tuple[np.ndarray, np.ndarray]:
-    """(starts, ends) in s [shape=(n_phones,)] of every phone's articulation: a phone's articulation
-    ends at its release (:func:`release_times`), and a phone that follows a stop without a gap begins
-    its articulation at that stop's release, so during a stop's VOT (its burst and aspiration) the
-    tract moves towards the next phone, as the tongue or lips do when they leave a closure. The
-    intervals tile the timeline as the phones do, shifted at each stop's release."""
-    ends = release_times(timeline, rules)
+    """(starts, ends) in s [shape=(n_phones,)] of every phone's articulation, the part of its
+    interval its targets are reached in: from its start to its release (:func:`release_times`). A
+    stop's articulation is its closure; its VOT after it (the burst and the aspiration) is the
+    transition into the next phone, whose articulation keeps its own start: the tract opens while
+    the aspiration sounds, and the formant transitions run on into the next phone's voicing.
+    (Beginning the next phone's articulation at the release instead, the tract of /aka/ opened 11 ms
+    after the burst instead of 20, but the recogniser got fewer words with /k/ right, 28 against 47
+    of 243 over three noise seeds, probably because the transitions then ended before the voicing.)"""
     starts = np.fromiter((p.start for p in timeline.phones), float, len(timeline.phones))
-    phone_ends = np.fromiter((p.end for p in timeline.phones), float, len(timeline.phones))
-    follows = np.zeros(starts.shape, dtype=bool)
-    follows[1:] = (ends[:-1] < phone_ends[:-1]) & (np.abs(starts[1:] - phone_ends[:-1]) < 1e-6)
-    starts[1:] = np.where(follows[1:], ends[:-1], starts[1:])
-    return starts, ends
+    return starts, release_times(timeline, rules)

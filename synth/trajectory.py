@@ -3,9 +3,8 @@
 Each phone gives each parameter two *knots*, its onset target and its offset target (from
 ``rules/targets.rules``), reached at fractions of the phone's articulation set in ``rules/lags.rules``
 (``reach``). A phone's articulation (:func:`synth.timing.articulatory_intervals`) is its interval,
-except that a stop's ends at its release (its VOT before its end, where the voices put the burst)
-and the phone after a stop begins at that release: the closure holds up to the burst and the tract
-opens while the aspiration sounds.
+except that a stop's ends at its release (its VOT before its end, where the voices put the burst):
+the closure holds up to the burst and the tract opens while the aspiration sounds.
 Between consecutive knots the curve is one half-cosine piece, so every phone contributes two pieces
 per parameter (into its onset target, then from onset to offset target; six for a VCV), each join
 has zero slope and the curve is continuous in value and slope. The first piece rises from the rest
@@ -117,8 +116,8 @@ def piece_table(timeline: Timeline, *, targets: TargetRules | None = None,
     ends = np.fromiter((p.end for p in phones), float, n)
     dur = ends - starts
     # targets are reached within each phone's articulation (synth.timing): a stop holds its closure
-    # from its start to its release, and the next phone's articulation begins there, so the tract
-    # opens during the stop's VOT, while the burst and the aspiration sound
+    # from its start to its release, so the tract opens during its VOT, while the burst and the
+    # aspiration sound
     art_starts, art_ends = articulatory_intervals(timeline, rules)
     art_dur = art_ends - art_starts
 

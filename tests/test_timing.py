@@ -185,18 +185,18 @@ def test_the_formant_voices_burst_sounds_at_the_release():
     assert aspiration[0] == 0.0 and aspiration[1] > 0.0
 
 
-def test_articulations_tile_the_timeline_shifted_at_each_stop_release():
-    """A phone's articulation ends at its release; the phone after a stop begins its articulation at
-    that release (the tract moves towards it during the stop's VOT); elsewhere the phone's own start."""
+def test_a_phones_articulation_runs_from_its_start_to_its_release():
+    """The interval a phone's targets are reached in (trajectories) and its contact class is checked
+    over: from its start to its release, so a stop's ends at its burst and the VOT after it belongs
+    to no phone's targets (the transition into the next phone); every other phone's is its interval."""
     from synth.frontend import analyse
     from synth.timing import articulatory_intervals, release_times
 
     timeline = build_timeline(analyse("kopp kaffe"))
     starts, ends = articulatory_intervals(timeline)
-    assert (ends == release_times(timeline)).all()
-    assert (starts[1:] == ends[:-1]).all() and starts[0] == timeline.phones[0].start
-    stops = [i for i, p in enumerate(timeline.phones[:-1]) if ends[i] < p.end]
-    assert len(stops) >= 3                                   # k, p, k (the second p's VOT too)
-    for i, p in enumerate(timeline.phones):
-        assert starts[i] == (ends[i - 1] if i - 1 in stops else p.start)
-        assert starts[i] < ends[i]
+    releases = release_times(timeline)
+    assert (ends == releases).all()
+    assert (starts == [p.start for p in timeline.phones]).all()
+    stops = [i for i, p in enumerate(timeline.phones) if ends[i] < p.end]
+    assert [timeline.phones[i].phone.rstrip("ː") for i in stops] == ["k", "p", "k"]
+    assert all(starts[i] < ends[i] for i in range(len(starts)))

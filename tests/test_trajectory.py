@@ -337,8 +337,8 @@ def test_a_stop_holds_its_targets_to_its_release_then_opens_during_its_vot(stop)
     """The offset targets of a stop are reached at its release (synth.timing.release_times: the
     burst's time), not at the end of its interval: the movement into the next vowel starts while the
     burst and the aspiration sound. Parameters without a lag have their offset knot `reach offset`
-    of the stop's articulation (start to release) before the release, and the vowel's articulation
-    runs from the release to its end (synth.timing.articulatory_intervals)."""
+    of the stop's articulation (start to release) before the release
+    (synth.timing.articulatory_intervals)."""
     from rules.ruleset import default_rules
     from synth.timing import release_times
 
@@ -356,11 +356,11 @@ def test_a_stop_holds_its_targets_to_its_release_then_opens_during_its_vot(stop)
     expected = release - reach.offset * (release - phone.start)
     assert np.allclose(offset[free], expected, atol=1e-6), (offset[free], expected)
     assert (offset[free] < phone.end - 0.5 * vot).all()
-    # the vowel's articulation starts at the release: its onset targets are reached `reach onset`
-    # of the interval from the release to its end after the release, not after its voicing onset
+    # the VOT is the transition into the vowel, whose onset targets keep their time in its own
+    # interval (starting them at the release made the transitions too fast for /k/: README)
     vowel = timeline.phones[2]
     vowel_stream = [PHRASE_BOUNDARY, Slot("a", phone_features("a")), PHRASE_BOUNDARY]
     vowel_reach = default_rules().lags.reach_for(vowel_stream, 1)
     onset = table.times_s[5]           # knot 2i+1 of phone 2: the vowel's onset targets
     free_vowel = [j for j in free if lag_ms("a", table.parameters[j]) == (0.0, 0.0)]
-    assert np.allclose(onset[free_vowel], release + vowel_reach.onset * (vowel.end - release), atol=1e-6)
+    assert np.allclose(onset[free_vowel], vowel.start + vowel_reach.onset * (vowel.end - vowel.start), atol=1e-6)
