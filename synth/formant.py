@@ -53,6 +53,10 @@ UNDERSHOOT_TIME_S = 0.035
 UNSTRESSED_DB = -4.0
 """Voicing level of phones in unstressed syllables, relative to the rule file's AV."""
 OUTPUT_PEAK = 0.8
+NOISE_HIGHPASS_FRACTION = 0.5
+"""The fixed noise resonators N5 and N6 (sibilant frication, the voice above 4 kHz) are preceded by a
+second-order high-pass at this fraction of their frequency: a sibilant has little energy below its
+main resonance (/s/ 20-30 dB down at 1-2 kHz, Jongman et al. 2000's spectra)."""
 """The waveform is scaled so its largest sample is this (full scale is 1.0)."""
 PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
 _OFF_DB = -60.0
@@ -554,6 +558,17 @@ def resonator_coefficients(freq_hz: np.ndarray, bw_hz: np.ndarray, sample_rate: 
     return np.stack([a_, zeros, zeros], axis=1), np.stack([np.ones_like(a_), -b_, -c], axis=1)
 
 
+def highpass_coefficients(cutoff_hz: float, sample_rate: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(b, a)`` [shape=(3,)] of a second-order Butterworth high-pass (-3 dB at ``cutoff_hz``, -12
+    dB/octave below it; the bilinear transform with a pre-warped cutoff)."""
+    w0 = 2.0 * np.pi * min(cutoff_hz, 0.45 * sample_rate) / sample_rate
+    alpha = np.sin(w0) / np.sqrt(2.0)  # Q = 1/sqrt(2)
+    cos_w0 = np.cos(w0)
+    b = np.array([(1.0 + cos_w0) / 2.0, -(1.0 + cos_w0), (1.0 + cos_w0) / 2.0])
+    a = np.array([1.0 + alpha, -2.0 * cos_w0, 1.0 - alpha])
+    return b / a[0], a / a[0]
+
+
 def antiresonator_coefficients(freq_hz: np.ndarray, bw_hz: np.ndarray, sample_rate: int):
     """Klatt's antiresonator (the inverse of the resonator at the same frequency and bandwidth)."""
     b_res, a_res = resonator_coefficients(freq_hz, bw_hz, sample_rate)
@@ -885,7 +900,12 @@ def synthesise_blocks(tracks: ControlTracks, rules: FormantRules | None = None, 
         if g[fname] < nyquist_cap:
             freq = np.array([g[fname]])
             b, a = resonator_coefficients(freq, np.array([g[bname]]), sr)
-            noise_resonators.append((k, 10.0 ** (g[hv] / 20.0), _FixedFilter(peak_normalised(b, a, freq, sr)[0], a[0])))
+            # below the resonance a second-order section's skirt levels off only 13-16 dB under its
+            # peak, so a sibilant's noise reached 1-2 kHz nearly as loud as above 4 kHz: a
+            # second-order high-pass at half the resonance takes the skirt to 25-40 dB down there
+            highpass = _FixedFilter(*highpass_coefficients(NOISE_HIGHPASS_FRACTION * g[fname], sr))
+            resonator = _FixedFilter(peak_normalised(b, a, freq, sr)[0], a[0])
+            noise_resonators.append((k, 10.0 ** (g[hv] / 20.0), highpass, resonator))
     high_voice = np.power(10.0, tracks.high_voice_db / 20.0)
     dc_blocker = _FixedFilter([1.0, -1.0], [1.0, -0.995])
 
@@ -912,8 +932,8 @@ def synthesise_blocks(tracks: ControlTracks, rules: FormantRules | None = None, 
                 voiced = time_varying_section(voiced, b, a, hop, state=state)
         else:
             high_voice_nasal_states[:] = [SectionState() for _ in high_voice_nasal_states]
-        for k, level, resonator in noise_resonators:
-            parallel += resonator(gain[k] * source + level * voiced)
+        for k, level, highpass, resonator in noise_resonators:
+            parallel += resonator(highpass(gain[k] * source + level * voiced))
         return parallel
 
     # The parallel branch of a block is made in a second thread while this one runs the cascade:

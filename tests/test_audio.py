@@ -163,6 +163,33 @@ def test_sibilants_have_most_energy_above_3_khz(fricative):
     assert band_energy_fraction(x, SR, *mid, 3000) > 0.6
 
 
+def test_s_has_little_energy_below_its_resonances():
+    # a sibilant's spectrum falls steeply below its main peak (/s/ 20-30 dB down at 1-2 kHz); the
+    # bare second-order noise resonators left it only 13-16 dB down
+    from scipy.signal import welch
+
+    tl = hand_timeline([("x", 1, [(1, [("a", 200), ("s", 250), ("a", 200)])])])
+    x = formant_voice(tl).astype(float)
+    seg = x[int((tl.phones[2].start + 0.05) * SR):int((tl.phones[2].end - 0.05) * SR)]
+    freqs, power = welch(seg, SR, nperseg=512)
+    low = power[(freqs >= 1000) & (freqs < 2000)].mean()
+    high = power[(freqs >= 6000) & (freqs < 8000)].mean()
+    assert 10 * np.log10(high / low) > 20
+
+
+def test_highpass_coefficients_are_a_second_order_butterworth():
+    from scipy.signal import freqz
+
+    from synth.formant import highpass_coefficients
+
+    b, a = highpass_coefficients(3000.0, SR)
+    _, h = freqz(b, a, worN=2 * np.pi * np.array([750.0, 1500.0, 3000.0, 9000.0]) / SR)
+    level = 20 * np.log10(np.abs(h))
+    assert abs(level[2] + 3.0) < 0.1                       # -3 dB at the cutoff
+    assert 10.0 < level[1] - level[0] < 13.0                # -12 dB/octave well below it
+    assert abs(level[3]) < 0.5                              # flat above
+
+
 def test_fricative_noise_is_highest_for_s_then_ɕ_ʂ_and_lowest_for_ɧ():
     centroids = {}
     for fricative in ("s", "ɕ", "ʂ", "ɧ"):
