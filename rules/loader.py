@@ -1034,6 +1034,8 @@ def _rewritten_target_text(source: Path, changes: dict[str, dict[str, tuple[floa
         for parameter, values in params.items():
             new_values = _checked_values(source, phone, parameter, values, names)
             target = block.targets.get(parameter)
+            if target is not None and _line_gives(target, values):
+                continue        # the value did not move: its text (0.710, not 0.71) stays as it was
             if target is not None:
                 index = target.ref.line - 1
                 lines[index] = _replace_values(lines[index], parameter, new_values)
@@ -1050,6 +1052,15 @@ def _rewritten_target_text(source: Path, changes: dict[str, dict[str, tuple[floa
     new_text = "\n".join(lines)
     parse_target_rules(source, new_text, names)
     return new_text
+
+
+def _line_gives(target: Target, values) -> bool:
+    """Whether the parsed parameter line ``target`` already gives ``(onset, offset_or_None)`` (an
+    offset only where the line writes one)."""
+    onset, offset = values
+    written_offset = target.offset if target.offset_given else None
+    return (target.onset is not None and target.onset == float(onset)
+            and written_offset == (None if offset is None else float(offset)))
 
 
 def _checked_values(path: Path, phone: str, parameter: str, values, names=None) -> str:

@@ -226,3 +226,22 @@ def test_ctrl_c_before_the_last_phone_of_a_fit_epg_write_leaves_dir_as_it_was(tm
     assert started[0] == "d-after-back" and started[-1] == "r"      # the first phone was tuned and checked
     assert sorted((p.name, p.read_bytes()) for p in folder.iterdir()) == before
     assert _shipped_rule_bytes() == shipped
+
+
+def test_a_written_row_whose_value_did_not_move_keeps_its_text(tmp_path):
+    """/k/'s ``JH   0.710`` stays as written when the tuner hands back 0.71 (it used to become ``0.71``,
+    a line of the diff that changed nothing); a moved value is rewritten on its own line only."""
+    from rules.loader import target_table, write_tuned_targets
+    from rules.ruleset import RuleSet
+
+    folder = rules_folder_copy(tmp_path / "rules")
+    before = (folder / "targets.rules").read_text(encoding="utf-8")
+    rules = RuleSet.load(folder)
+    unmoved = target_table(rules)["k"]
+    assert "  JH   0.710" in before and unmoved["JH"] == (0.71, None)
+    write_tuned_targets({"k": dict(unmoved)}, rules)
+    assert (folder / "targets.rules").read_text(encoding="utf-8") == before
+    write_tuned_targets({"k": dict(unmoved, TB=(0.2, None))}, rules)
+    after = (folder / "targets.rules").read_text(encoding="utf-8")
+    changed = _changed_lines(before, after)
+    assert len(changed) == 1 and "TB   0.2" in after.splitlines()[changed.pop() - 1]
