@@ -123,14 +123,17 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
     then the occurrences are those of its phones whose frames that block moves (:func:`find_block`).
     ``resistance`` {parameter: R} replaces the block's resistances (the knots are recomputed from the
     vowel track: ``R * target + (1 - R) * track``). ``ranges`` (lowest, highest) [shape=(6,)] bound
-    the phone's knots (default the model's parameter ranges: the jaw never closes past occlusion)."""
-    from rules.loader import load_target_rules
+    the phone's knots (default the model's parameter ranges: the jaw never closes past occlusion).
+    ``rule_set`` (a RuleSet; ``None``: shipped) gives the timing, and the targets and contact classes
+    where ``targets`` (TargetRules) and ``contact_rules`` are not given."""
+    from rules.ruleset import resolve
     from synth.contacts import (ANCHOR_VOWEL, RATES, battery_timeline, context_battery, load_contact_rules,
                                 window_frames)
+    from synth.timing import articulatory_intervals
     from synth.trajectory import TrajectoryClampWarning, half_cosine, piece_table, timeline_slots
 
     contact_rules = contact_rules or load_contact_rules(rule_set)
-    target_rules = targets or load_target_rules()
+    target_rules = targets or resolve(rule_set).targets
     if ranges is None:
         from synth.ema import parameter_ranges
         from synth.model import load_model
@@ -158,6 +161,7 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
             warnings.simplefilter("ignore", TrajectoryClampWarning)
             table = piece_table(timeline, targets=target_rules, rules=rule_set)
         stream, where = timeline_slots(timeline)
+        art_starts, releases = articulatory_intervals(timeline, rule_set)   # the windows' intervals
         n_frames = int(np.floor(timeline.duration_s * 100.0 + 1e-9)) + 1
         times = np.arange(n_frames) / 100.0
         affected = np.zeros(table.values.shape, dtype=bool)
@@ -190,7 +194,7 @@ def build_problem(phone: str, *, contexts=None, rates=None, contact_rules=None, 
                 if p.phone.rstrip("ː") not in phones:
                     continue
                 rule = contact_rules.resolve(stream, where[i])
-                window = window_frames(times, p.start, p.end, rule.window) if rule else np.array([], int)
+                window = window_frames(times, art_starts[i], releases[i], rule.window) if rule else np.array([], int)
                 picked = _spread(window, frames_per_window).tolist()
                 middle = int(np.argmin(np.abs(times - 0.5 * (p.start + p.end))))
                 vcv = context.vcv     # not "ala" of the front end: its /ɑː/ is no /VCV/ context
@@ -625,12 +629,14 @@ def tune_over_battery(phones: list[str], natural: dict, model, *, vowels=None, r
                       quick: bool = False, write: bool = False, progress=None,
                       frames_per_window: int = FRAMES_PER_WINDOW):
     """``intraoral fit epg`` over all contexts: tune each phone (or named context block) in turn (the
-    next one sees the previous one's written targets when ``write``); returns the
-    :class:`synth.tuning.TuningReport`. ``natural`` {phone: reference probabilities [shape=(62,)]};
-    ``vowels``: only the /VCV/ contexts of these long vowels (and /aCa/); ``rules`` a RuleSet
-    (``None``: shipped), whose ``targets.rules`` ``write`` rewrites; ``progress(line)`` hears what is
-    being tuned; ``frames_per_window`` window frames of each occurrence are judged (a large number:
-    every one, slower)."""
+    next one sees the previous ones' tuned targets when ``write``: carried in a RuleSet varied in
+    memory); returns the :class:`synth.tuning.TuningReport`. ``natural`` {phone: reference
+    probabilities [shape=(62,)]}; ``vowels``: only the /VCV/ contexts of these long vowels (and
+    /aCa/); ``rules`` a RuleSet (``None``: shipped) gives the timing, targets and contact classes;
+    ``write`` writes the tuned rows once, at the end, into
+    :func:`rules.loader.target_file_to_write` (:func:`rules.loader.write_tuned_targets`);
+    ``progress(line)`` hears what is being tuned; ``frames_per_window`` window frames of each
+    occurrence are judged (a large number: every one, slower)."""
     from synth.tuning import CONTACT_THRESHOLD, TuningReport
 
     from synth.contacts import LONG_VOWELS, context_battery
@@ -645,18 +651,18 @@ def tune_over_battery(phones: list[str], natural: dict, model, *, vowels=None, r
             if not is_phone(v) or v not in LONG_VOWELS:
                 raise IntraoralError(f"--vowels: {v!r} is not one of the long vowels {' '.join(LONG_VOWELS)}")
         contexts = context_battery(vowels=list(vowels), asymmetric=(), words=())   # and /aCa/, the reported error
-    from rules.loader import load_target_rules, rewrite_targets
+    from rules.loader import write_tuned_targets
     from rules.ruleset import resolve
+    from synth.ema import parameter_ranges
 
-    rule_set = resolve(rules)
-    target_path = rule_set.paths["targets.rules"]
+    rules = resolve(rules)
+    tuned_rows: dict[str, dict[str, tuple[float, float | None]]] = {}
+    rule_set = rules
     results = []
     for phone in phones:
         if progress is not None:
             progress(f"tuning /{phone}/ over all contexts ...")
-        from synth.ema import parameter_ranges
-
-        targets = load_target_rules(target_path) if write else rule_set.targets
+        targets = rule_set.targets
         problem = build_problem(phone, contexts=contexts, targets=targets, rule_set=rule_set,
                                 ranges=parameter_ranges(model), frames_per_window=frames_per_window)
         patterns = {p: v >= CONTACT_THRESHOLD for p, v in natural.items()
@@ -668,10 +674,12 @@ def tune_over_battery(phones: list[str], natural: dict, model, *, vowels=None, r
                                                             targets=targets, rule_set=rule_set)
         results.append(result)
         if write:
-            rewrite_targets(target_path, {phone: {name: (float(a), None if b is None else float(b))
-                                                  for name, (a, b) in result.tuned.items()}})
+            tuned_rows[phone] = {name: (float(a), None if b is None else float(b))
+                                 for name, (a, b) in result.tuned.items()}
+            rule_set = rules.with_targets(tuned_rows)
     text = context_report(results)
     if write:
+        target_path = write_tuned_targets(tuned_rows, rules)
         text += f"\nwrote the tuned targets of {', '.join(phones)} to {target_path}\n"
     data = {"parameters": list(PARAMETERS), "phones": [
         {"phone": r.phone, "start": {k: list(v) for k, v in r.start.items()},
