@@ -54,11 +54,12 @@ UNDERSHOOT_TIME_S = 0.035
 UNSTRESSED_DB = -4.0
 """Voicing level of phones in unstressed syllables, relative to the rule file's AV."""
 OUTPUT_PEAK = 0.8
+"""The waveform is scaled so its largest sample is this (full scale is 1.0)."""
 NOISE_HIGHPASS_FRACTION = 0.5
 """The fixed noise resonators N5 and N6 (sibilant frication, the voice above 4 kHz) are preceded by a
 second-order high-pass at this fraction of their frequency: a sibilant has little energy below its
-main resonance (/s/ 20-30 dB down at 1-2 kHz, Jongman et al. 2000's spectra)."""
-"""The waveform is scaled so its largest sample is this (full scale is 1.0)."""
+main resonance (the spectrum of /s/ rises steeply to its peak above 4 kHz); with the resonators
+alone /s/ was only 13-16 dB weaker at 1-2 kHz than at its peak, with the high-pass 25-35 dB."""
 PARALLEL_KEYS = ("A2", "A3", "A4", "A5", "A6", "AB")
 _OFF_DB = -60.0
 _SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms",
