@@ -97,3 +97,57 @@ def test_a_seed_is_another_token_of_the_same_utterance(bench, voice):
     frames = len(default) // 441
     envelope = [np.sqrt(np.mean(x[:frames * 441].reshape(frames, 441) ** 2, axis=1)) for x in (default, other)]
     assert np.corrcoef(*envelope)[0, 1] > 0.9
+
+
+def _record(voice, seed, sentence, hypothesis):
+    return {"voice": voice, "seed": seed, "sentence": sentence, "hypothesis": hypothesis}
+
+
+def test_paired_difference_counts_only_the_runs_both_files_have(bench):
+    a = [_record("articulatory", 1, "det regnar ute", "det regnar ute"),
+         _record("articulatory", 1, "solen skiner", "solen"),
+         _record("articulatory", 2, "det regnar ute", "det ute"),
+         _record("formant", 1, "det regnar ute", "x y z")]
+    b = [_record("articulatory", 1, "det regnar ute", "det regnar inte"),
+         _record("articulatory", 1, "solen skiner", "solen skiner"),
+         _record("articulatory", 3, "det regnar ute", "x")]
+    result = bench.paired_difference(a, b, "articulatory", resamples=200)
+    # shared: seed 1 of both sentences: A has 0 + 1 wrong, B 1 + 0 wrong, over 3 + 2 words
+    assert result["runs"] == 2
+    assert result["difference"] == pytest.approx(0.0)
+    assert result["better"] == 1 and result["worse"] == 1
+    assert result["low"] <= result["difference"] <= result["high"]
+
+
+def test_paired_difference_of_a_clear_change_has_an_interval_away_from_zero(bench):
+    sentences = [f"ord{i} och mer" for i in range(20)]
+    a = [_record("v", 1, s, s) for s in sentences]                      # all right
+    b = [_record("v", 1, s, "fel och mer") for s in sentences]          # one word of three wrong
+    result = bench.paired_difference(a, b, "v", resamples=500)
+    assert result["difference"] == pytest.approx(1 / 3)
+    assert result["low"] > 0.25 and result["worse"] == 20
+    with pytest.raises(ValueError):
+        bench.paired_difference(a, b, "other voice")
+
+
+def test_transcripts_file_round_trips_and_a_bad_file_is_one_line(bench, tmp_path):
+    records = [_record("articulatory", 20031, "Det regnar ute.", "det regnar ute")]
+    path = tmp_path / "run.json"
+    bench.write_transcripts(path, records)
+    assert bench.read_transcripts(path) == records
+    broken = tmp_path / "broken.json"
+    broken.write_text("[{\"voice\": 1}", encoding="utf-8")
+    with pytest.raises(SystemExit) as error:
+        bench.read_transcripts(broken)
+    assert str(broken) in str(error.value) and "\n" not in str(error.value)
+
+
+def test_compare_command_prints_the_paired_difference_without_the_recogniser(bench, tmp_path, monkeypatch, capsys):
+    sentences = [f"ord{i} och mer" for i in range(10)]
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    bench.write_transcripts(a, [_record("articulatory", 1, s, s) for s in sentences])
+    bench.write_transcripts(b, [_record("articulatory", 1, s, "fel och mer") for s in sentences])
+    monkeypatch.setattr("sys.argv", ["bench_intelligibility.py", "--compare", str(a), str(b)])
+    assert bench.main() == 0
+    out = capsys.readouterr().out
+    assert "articulatory" in out and "+33.3 points" in out and "worse in 10 of 10" in out
