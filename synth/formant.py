@@ -42,10 +42,16 @@ OPEN_QUOTIENT = 0.6
 """Fraction of each glottal period the glottis is open."""
 TILT_POLE = 0.2
 """One-pole low-pass on the glottal source (spectral tilt)."""
-JITTER = 0.006
-"""Relative size of the slow random F0 perturbation."""
-SHIMMER = 0.03
-"""Relative standard deviation of the amplitude of successive glottal pulses."""
+JITTER = 0.0
+"""Relative size of the slow random F0 perturbation (0: none). Natural voices have some (0.006 was
+used, with SHIMMER 0.03), but the speech recogniser of the intelligibility benchmark understood the
+voices better without either: articulatory voice, 70 sentences x 3 seeds, WER 79.3 % against 81.6 %
+(CER 43.1 against 45.4 %); without jitter alone 79.5 %, without shimmer alone 80.3 %."""
+SHIMMER = 0.0
+"""Relative standard deviation of the amplitude of successive glottal pulses (0: none; see JITTER)."""
+BREATH_NOISE = 0.02
+"""Amplitude of the breathy noise that goes with voicing (relative to the voicing amplitude), while
+the glottis is open; 30 % of it while it is closed."""
 INTRINSIC_F0_HZ = {"close": 5.0, "near-close": 3.5, "close-mid": 2.0, "mid": 0.0, "open-mid": -1.5,
                    "near-open": -3.0, "open": -4.0}
 """Intrinsic F0 of stressed vowels by height: close vowels are spoken on a slightly higher pitch."""
@@ -943,7 +949,7 @@ def synthesise_blocks(tracks: ControlTracks, rules: FormantRules | None = None, 
             hiss = np.diff(noise, prepend=previous_noise)
             previous_noise = float(noise[-1])
             # breathy component of voicing, stronger while the glottis is open
-            breath = 0.02 * voicing * np.where(open_phase, 1.0, 0.3)
+            breath = BREATH_NOISE * voicing * np.where(open_phase, 1.0, 0.3)
             y = voicing * voice + (aspiration + breath) * hiss
             for (b, a), state in zip(cascade_sections(frames), cascade_states):
                 y = time_varying_section(y, b, a, hop, state=state)

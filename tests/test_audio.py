@@ -598,3 +598,21 @@ def test_write_audio_rejects_bad_suffix_and_leaves_no_file(tmp_path):
     with pytest.raises(IntraoralError, match="does not exist"):
         write_audio(tmp_path / "no" / "out.wav", np.zeros(10), SR)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_glottal_pulses_are_periodic_and_equal_at_a_steady_f0():
+    """No jitter, no shimmer (synth.formant.JITTER, SHIMMER: the benchmark's recogniser understood
+    both voices better without them): at a steady 100 Hz every glottal period is 10 ms long to the
+    sample and every pulse as strong (to the sampling of the pulse), whatever the noise seed."""
+    from synth.formant import _GlottalSource
+
+    sr, n = 22050, 22050
+    for seed in (1, 2):
+        source = _GlottalSource(n, 100.0, sr, np.random.default_rng(seed))
+        pulse, open_phase = source(np.full(n, 100.0), 0)
+        closures = np.flatnonzero(open_phase[:-1] & ~open_phase[1:])         # the glottis closes
+        periods = np.diff(closures)
+        assert periods.size >= 95
+        assert periods.min() >= 220 and periods.max() <= 221                # 220.5 samples
+        peaks = np.array([pulse[a:b].min() for a, b in zip(closures[:-1], closures[1:])])
+        assert np.ptp(peaks) < 0.03 * abs(peaks.mean())     # 1.5 %: the half-sample phase of 220.5
