@@ -135,7 +135,11 @@ def paired_difference(a: list[dict], b: list[dict], voice: str, *, resamples: in
     Returns ``difference`` (fraction of the reference words; negative: ``b`` better), ``low`` and
     ``high`` (the 2.5 and 97.5 percentiles of ``resamples`` bootstrap resamplings of the sentences),
     ``better``/``worse`` (sentences with fewer/more wrong words in ``b``, summed over seeds), ``runs``
-    (shared pairs) and ``sentences``. Raises ValueError when the runs share no pair of ``voice``."""
+    (shared pairs), ``sentences`` and ``capped_difference``: the same with each transcript's wrong
+    words capped at its sentence's words, so that one run-on hallucination of the recogniser (a
+    3-word sentence heard as 120 words, which happens to a few runs in a hundred) counts as that
+    sentence all wrong and cannot outweigh the other sentences. Raises ValueError when the runs
+    share no pair of ``voice``."""
     import numpy as np
 
     def errors(records):
@@ -150,16 +154,20 @@ def paired_difference(a: list[dict], b: list[dict], voice: str, *, resamples: in
     sentences = sorted({s for _, s in shared})
     index = {s: k for k, s in enumerate(sentences)}
     change = np.zeros(len(sentences))
+    capped_change = np.zeros(len(sentences))
     words = np.zeros(len(sentences))
     for key in shared:
         k = index[key[1]]
+        size = len(normalise_transcript(key[1]))
         change[k] += eb[key] - ea[key]
-        words[k] += len(normalise_transcript(key[1]))
+        capped_change[k] += min(eb[key], size) - min(ea[key], size)
+        words[k] += size
     draws = np.random.default_rng(seed).integers(0, len(sentences), size=(resamples, len(sentences)))
     resampled = change[draws].sum(axis=1) / words[draws].sum(axis=1)
     return {"difference": float(change.sum() / words.sum()), "low": float(np.percentile(resampled, 2.5)),
             "high": float(np.percentile(resampled, 97.5)), "better": int((change < 0).sum()),
-            "worse": int((change > 0).sum()), "runs": len(shared), "sentences": len(sentences)}
+            "worse": int((change > 0).sum()), "runs": len(shared), "sentences": len(sentences),
+            "capped_difference": float(capped_change.sum() / words.sum())}
 
 
 def compare(path_a, path_b) -> int:
@@ -176,7 +184,8 @@ def compare(path_a, path_b) -> int:
             continue
         print(f"{voice:14s} WER {100 * r['difference']:+5.1f} points (B - A; 95 % of resamplings of the "
               f"sentences {100 * r['low']:+.1f} .. {100 * r['high']:+.1f}), B better in {r['better']}, "
-              f"worse in {r['worse']} of {r['sentences']} sentences ({r['runs']} runs)")
+              f"worse in {r['worse']} of {r['sentences']} sentences ({r['runs']} runs); "
+              f"{100 * r['capped_difference']:+.1f} with each transcript's errors capped at its sentence's words")
     return 0
 
 

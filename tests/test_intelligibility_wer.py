@@ -130,6 +130,20 @@ def test_paired_difference_of_a_clear_change_has_an_interval_away_from_zero(benc
         bench.paired_difference(a, b, "other voice")
 
 
+def test_paired_difference_also_caps_a_run_on_hallucination_at_its_sentence(bench):
+    """One run-on transcript (the recogniser's hallucination: 120 words for a 3-word sentence)
+    moves the plain difference by 117 wrong words more than its sentence has; the capped figure
+    counts that sentence as all wrong, so one such sentence cannot outweigh the others."""
+    sentences = [f"ord{i} och mer" for i in range(10)]
+    a = [_record("v", 1, s, s) for s in sentences]
+    b = [_record("v", 1, s, s) for s in sentences[1:]] + [_record("v", 1, sentences[0], "och " * 120)]
+    result = bench.paired_difference(a, b, "v", resamples=200)
+    assert result["difference"] == pytest.approx(119 / 30)        # 117 insertions + 2 substitutions
+    assert result["capped_difference"] == pytest.approx(3 / 30)   # at most its 3 words
+    better = [_record("v", 1, s, "fel och mer") for s in sentences]
+    assert bench.paired_difference(better, a, "v")["capped_difference"] == pytest.approx(-1 / 3)
+
+
 def test_transcripts_file_round_trips_and_a_bad_file_is_one_line(bench, tmp_path):
     records = [_record("articulatory", 20031, "Det regnar ute.", "det regnar ute")]
     path = tmp_path / "run.json"
