@@ -662,11 +662,11 @@ def run_ema(args) -> int:
 # Audio: audio
 
 VOICE_CHOICES = ("articulatory", "formant", "espeak")
-DEFAULT_VOICE = "formant"
+DEFAULT_VOICE = "articulatory"
 """synth.pipeline.DEFAULT_VOICE, repeated so that parsing the command line imports no NumPy (a test
 checks they agree)."""
-VOICE_HELP = ("formant (default): the Klatt-style voice of per-phone formant rules; articulatory: the sound "
-              "computed from the vocal tract's shape (less intelligible so far); espeak: espeak-ng's own voice")
+VOICE_HELP = ("articulatory (default): the sound computed from the vocal tract's shape; formant: the Klatt-style "
+              "voice of per-phone formant rules; espeak: espeak-ng's own voice")
 
 
 def register_audio(sub, parent) -> None:

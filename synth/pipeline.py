@@ -21,7 +21,7 @@ from synth.errors import IntraoralError
 from synth.types import FRAME_RATE_HZ, EpgFrames, Shapes, Timeline, Trajectories, Utterance
 
 VOICES = ("articulatory", "formant", "espeak")
-DEFAULT_VOICE = "formant"
+DEFAULT_VOICE = "articulatory"
 """The voice of synth/audio/demo/batch when none is named: the formant voice, measured more intelligible
 than the articulatory one (benchmarks/bench_intelligibility.py, 35 sentences, one run: WER 78.5 %
 against 87.3 %; espeak 76.8 %). Switch back when the articulatory voice measures better."""

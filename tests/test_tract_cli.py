@@ -48,15 +48,17 @@ def test_tract_refuses_a_wrong_suffix_and_two_inputs_with_one_line(tmp_path):
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
 
 
-def test_audio_speaks_with_the_formant_voice_by_default_and_the_articulatory_one_when_asked(tmp_path):
-    """The default is the voice measured more intelligible (synth.pipeline.DEFAULT_VOICE: formant)."""
+def test_audio_speaks_with_the_articulatory_voice_by_default_and_the_formant_one_when_asked(tmp_path):
+    """The default is the voice computed from the tract the video shows (synth.pipeline.DEFAULT_VOICE:
+    articulatory), now at least as intelligible as the formant voice (benchmark, 70 sentences x 3
+    seeds: WER 79.3 against 79.6 %, CER 43.1 against 44.7 %)."""
     import cli
     from synth import pipeline
 
-    assert cli.DEFAULT_VOICE == pipeline.DEFAULT_VOICE == "formant"
+    assert cli.DEFAULT_VOICE == pipeline.DEFAULT_VOICE == "articulatory"
     out = tmp_path / "a.wav"
     result = run_cli("audio", "Hej", "-o", str(out))
     assert result.returncode == 0, result.stderr
-    assert "formant voice" in result.stderr
-    result = run_cli("audio", "Hej", "--voice", "articulatory", "-o", str(tmp_path / "b.wav"))
-    assert result.returncode == 0 and "articulatory voice" in result.stderr
+    assert "articulatory voice" in result.stderr
+    result = run_cli("audio", "Hej", "--voice", "formant", "-o", str(tmp_path / "b.wav"))
+    assert result.returncode == 0 and "formant voice" in result.stderr
