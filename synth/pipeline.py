@@ -22,9 +22,9 @@ from synth.types import FRAME_RATE_HZ, EpgFrames, Shapes, Timeline, Trajectories
 
 VOICES = ("articulatory", "formant", "espeak")
 DEFAULT_VOICE = "articulatory"
-"""The voice of synth/audio/demo/batch when none is named: the formant voice, measured more intelligible
-than the articulatory one (benchmarks/bench_intelligibility.py, 35 sentences, one run: WER 78.5 %
-against 87.3 %; espeak 76.8 %). Switch back when the articulatory voice measures better."""
+"""The voice of synth/audio/demo/batch when none is named: the articulatory voice, whose sound follows
+the tract the video shows, and as intelligible as the formant voice (benchmarks/bench_intelligibility.py,
+70 sentences x 3 seeds: WER 79.3 % against 79.6 %, CER 43.1 % against 44.7 %; espeak 71.4 %)."""
 DEFAULT_SAMPLE_RATE_HZ = 22050
 AUDIO_TIMING_TOLERANCE = 0.05
 """Largest relative disagreement allowed between external audio and its timing file."""
