@@ -242,3 +242,65 @@ def test_v_from_the_cli_is_a_weak_approximant(tmp_path):
 
     level = 20 * np.log10(rms(v) / rms(vowel))
     assert level <= -26.0, level
+
+
+def _cli_audio_and_phones(tmp_path, word):
+    """(samples, rate, timed phones) of ``intraoral audio WORD``."""
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+
+    out = tmp_path / f"{word}.wav"
+    result = run_cli("audio", word, "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    samples, rate = read_audio(out)
+    return samples.astype(float), rate, build_timeline(analyse(word)).phones
+
+
+def _consonant_and_vowel_before(phones, symbol):
+    consonant = next(p for p in phones if p.phone.rstrip("ː") == symbol)
+    return consonant, phones[phones.index(consonant) - 1]
+
+
+def _middle_power(samples, rate, phone):
+    quarter = 0.25 * (phone.end - phone.start)
+    part = samples[int((phone.start + quarter) * rate):int((phone.end - quarter) * rate)]
+    return float(np.mean(part ** 2))
+
+
+def _burst_db(tmp_path, word, symbol):
+    """Loudest 5 ms of the stop ``symbol`` in ``intraoral audio WORD`` (its burst), dB against the
+    middle half of the vowel before it."""
+    samples, rate, phones = _cli_audio_and_phones(tmp_path, word)
+    stop, vowel = _consonant_and_vowel_before(phones, symbol)
+    window = int(0.005 * rate)
+    power = np.convolve(samples[int(stop.start * rate):int(stop.end * rate)] ** 2, np.ones(window) / window, "valid")
+    return 10 * np.log10(power.max() / _middle_power(samples, rate, vowel))
+
+
+def test_voiceless_bursts_from_the_cli_are_weakest_at_the_lips_and_strongest_at_the_velum(tmp_path):
+    """Burst strength follows the cavity in front of the release (Stevens 1998, ch. 7): /p/ has none
+    and the weakest burst, /k/'s long front cavity the strongest. With the earlier rules /k/ (burst
+    56) was 6 dB under /t/ and the recogniser heard it worse; now (64) it is not under /t/ by more
+    than 2 dB, and /p/ (46) stays at least 6 dB under /t/, in `apa ata aka`."""
+    p, t, k = (_burst_db(tmp_path, "a" + c + "a", c) for c in "ptk")
+    assert p <= t - 6.0, (p, t, k)
+    assert k >= t - 2.0, (p, t, k)
+
+
+def test_b_from_the_cli_has_a_near_silent_closure(tmp_path):
+    """/b/ is voiced weakly during its closure (AV 28 of formants.rules): at AV 40 the middle of the
+    closure in `aba` was 30 dB under the vowel, louder than /d/'s, and the recogniser heard /b/
+    better weaker (+0.044 nats per token); now it is at least 36 dB under the vowel."""
+    samples, rate, phones = _cli_audio_and_phones(tmp_path, "aba")
+    b, vowel = _consonant_and_vowel_before(phones, "b")
+    level = 10 * np.log10(_middle_power(samples, rate, b) / _middle_power(samples, rate, vowel))
+    assert level <= -36.0, level
+
+
+def test_n_from_the_cli_has_a_murmur_near_the_vowels_level(tmp_path):
+    """The nasal murmur of /n/ (AV 58) is at most 14 dB under the vowel before it in `ana` (15 dB at
+    AV 56; espeak's /n/ is 9 dB under its vowels)."""
+    samples, rate, phones = _cli_audio_and_phones(tmp_path, "ana")
+    n, vowel = _consonant_and_vowel_before(phones, "n")
+    level = 10 * np.log10(_middle_power(samples, rate, n) / _middle_power(samples, rate, vowel))
+    assert level >= -14.0, level
