@@ -73,11 +73,18 @@ global BHP: frication at the lips, /f v/, has no cavity in front of it and littl
 kHz, while a labial burst keeps its low frequencies)."""
 BYPASS_HIGHPASS_DEFAULT_HZ = 1500.0
 """BHP where a formants.rules file has none (files written before the key existed)."""
+DEVOICED_SONORANT_DEFAULT_MS = 0.0
+"""devoiced_sonorant_ms where a formants.rules file has none: no devoicing (files written before
+the key existed sound as they did)."""
+DEVOICED_AFTER_ASPIRATION = ("lateral", "trill", "approximant")
+"""Manners of the consonants whose start an aspirated stop before them devoices (Swedish /kl pl tr
+kr pj/: the aspiration runs on through the liquid, [kʰl̥])."""
 _OFF_DB = -60.0
 _SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms",
                  "coart", "nasal", "tap", "hf", "sublingual_F3"}
 _GLOBAL_KEYS = {"F5", "B5", "F6", "B6", "F7", "B7", "N5", "NB5", "N6", "NB6", "HV5", "HV6", "FNP", "BNP", "BNZ", "BHP",
-                "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms", "unaspirated_vot_ms"}
+                "vowel_transition_ms", "consonant_transition_ms", "smoothing_ms", "unaspirated_vot_ms",
+                "devoiced_sonorant_ms"}
 RULE_FILE = "formants.rules"
 
 
@@ -196,6 +203,7 @@ def parse_formant_rules(text: str, path: str = RULE_FILE) -> FormantRules:
     if missing:
         raise IntraoralError(f"{path}: no line for phone(s) {' '.join(missing)} of rules/phones.txt")
     settings.setdefault("BHP", BYPASS_HIGHPASS_DEFAULT_HZ)
+    settings.setdefault("devoiced_sonorant_ms", DEVOICED_SONORANT_DEFAULT_MS)
     absent = _GLOBAL_KEYS - settings.keys()
     if absent:
         raise IntraoralError(f"{path}: missing global setting(s) {', '.join(sorted(absent))} (set NAME=VALUE)")
@@ -422,8 +430,10 @@ def _place_filter_targets(keys: _Keyframes, phone: TimedPhone, ac: PhoneAcoustic
 
 
 def _place_sources(keys: _Keyframes, phone: TimedPhone, ac: PhoneAcoustics, release: float, vot: float,
-                   aspiration_db: float, stress: int | None) -> None:
-    """Voicing, aspiration, frication/burst and noise-spectrum keypoints of one phone."""
+                   aspiration_db: float, stress: int | None, devoiced: tuple[float, float] = (0.0, 0.0)) -> None:
+    """Voicing, aspiration, frication/burst and noise-spectrum keypoints of one phone; ``devoiced``
+    (seconds, aspiration dB): the phone's first seconds continue an aspirated stop's aspiration at
+    that level, its voicing starting after them."""
     s, e = phone.start, phone.end
     d = e - s
     manner = phoneset.features(phone.phone).manner
@@ -431,8 +441,15 @@ def _place_sources(keys: _Keyframes, phone: TimedPhone, ac: PhoneAcoustics, rele
     level = ac.get("AV")
     if level > 0 and stress == 0:
         level += UNSTRESSED_DB
-    keys.voicing.add(s + src, level)
-    if ac.get("tap") and d > 0.03:
+    devoiced_s, devoiced_db = devoiced
+    if devoiced_s > 0:
+        keys.voicing.add(s + devoiced_s, 0.0)
+        keys.voicing.add(s + devoiced_s + src, level)
+        keys.aspiration.add(s + 0.5 * devoiced_s, devoiced_db)
+        keys.aspiration.add(s + devoiced_s, 0.0)
+    else:
+        keys.voicing.add(s + src, level)
+    if ac.get("tap") and d > 0.03 and devoiced_s <= 0:  # after an aspirated stop /r/ is a devoiced fricative
         keys.voicing.add(s + 0.3 * d, level)
         keys.voicing.add(s + 0.5 * d, ac.get("tap"))
         keys.voicing.add(s + 0.7 * d, level)
@@ -463,12 +480,28 @@ def _place_sources(keys: _Keyframes, phone: TimedPhone, ac: PhoneAcoustics, rele
         keys.frication.add(s + f_edge, frication)
         keys.frication.add(e - f_edge, frication)
         noisy = frication > 0
-        keys.aspiration.add(s + src, aspiration_db)
+        if devoiced_s <= 0:
+            keys.aspiration.add(s + src, aspiration_db)
         keys.aspiration.add(e - src, aspiration_db)
     if noisy:
         for k, key in enumerate(PARALLEL_KEYS):
             keys.parallel[k].add(s, ac.get(key, _OFF_DB))
             keys.parallel[k].add(e, ac.get(key, _OFF_DB))
+
+
+def _devoicing(phones, table, vots, unaspirated, i: int, devoiced_ms: float) -> tuple[float, float]:
+    """(seconds, aspiration dB) of phone ``i``'s devoiced start: a liquid or /j/
+    (:data:`DEVOICED_AFTER_ASPIRATION`) right after an aspirated voiceless stop keeps that stop's
+    aspiration for ``devoiced_ms`` (at most half the phone); else (0, 0)."""
+    if i == 0 or devoiced_ms <= 0 or table[i - 1] is None or table[i] is None:
+        return 0.0, 0.0
+    stop, phone = phones[i - 1], phones[i]
+    before = phoneset.features(stop.phone)
+    if (before.manner != "stop" or table[i - 1].get("AV") > 0.0 or unaspirated[i - 1] or vots[i - 1] <= 0.005
+            or stop.end < phone.start - 1e-9
+            or phoneset.features(phone.phone).manner not in DEVOICED_AFTER_ASPIRATION):
+        return 0.0, 0.0
+    return min(devoiced_ms / 1000.0, 0.5 * (phone.end - phone.start)), table[i - 1].get("AH")
 
 
 def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | None = None) -> ControlTracks:
@@ -519,7 +552,8 @@ def control_tracks(timeline: Timeline, sample_rate: int, rules: FormantRules | N
         hold_end = max(s + edge, release) if is_stop else e - edge
         stress = _stress_of(timeline, phone)
         _place_filter_targets(keys, phone, ac, targets, edge, hold_end, stress, g)
-        _place_sources(keys, phone, ac, release, vot, aspiration_db, stress)
+        _place_sources(keys, phone, ac, release, vot, aspiration_db, stress,
+                       _devoicing(phones, table, vots, unaspirated, i, g["devoiced_sonorant_ms"]))
 
     smooth = int(round(g["smoothing_ms"] / 1000.0 / CONTROL_PERIOD_S))
     formants = np.stack([keys.formants[k].track(frame_t, schwa.formants_hz[k]) for k in range(4)], axis=1)

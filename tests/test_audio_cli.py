@@ -304,3 +304,34 @@ def test_n_from_the_cli_has_a_murmur_near_the_vowels_level(tmp_path):
     n, vowel = _consonant_and_vowel_before(phones, "n")
     level = 10 * np.log10(_middle_power(samples, rate, n) / _middle_power(samples, rate, vowel))
     assert level >= -14.0, level
+
+
+def test_a_liquid_after_an_aspirated_stop_starts_voiceless_from_the_cli(tmp_path):
+    """The aspiration of /k/ runs on into the /l/ of `intraoral audio kla` (devoiced_sonorant_ms of
+    formants.rules): /l/'s first 15 ms have at least 25 dB less voicing (below 400 Hz) than its
+    middle, with noise at 2-5 kHz no more than 35 dB under that middle; with a rules folder without
+    the key the voicing starts with the /l/ (its first 15 ms within 15 dB of its middle, the
+    voicing's onset ramp and the formant transition)."""
+    from rules import read_rule_text
+    from synth.frontend import analyse
+    from synth.timing import build_timeline
+
+    shipped = read_rule_text("formants.rules")
+    assert "devoiced_sonorant_ms=20" in shipped
+    voiced = tmp_path / "voiced"
+    voiced.mkdir()
+    # a file written before the key existed: it loads, and means no devoicing
+    (voiced / "formants.rules").write_text(shipped.replace("set devoiced_sonorant_ms=20\n", ""), encoding="utf-8")
+    devoiced_wav, voiced_wav = tmp_path / "devoiced.wav", tmp_path / "voiced.wav"
+    assert run_cli("audio", "kla", "-o", str(devoiced_wav)).returncode == 0
+    result = run_cli("audio", "kla", "--rules", str(voiced), "-o", str(voiced_wav))
+    assert result.returncode == 0, result.stderr
+    phones = build_timeline(analyse("kla")).phones
+    lateral = next(p for p in phones if p.phone.rstrip("ː") == "l")
+    start = (lateral.start, lateral.start + 0.015)
+    middle = (lateral.start + 0.25 * (lateral.end - lateral.start), lateral.end - 0.25 * (lateral.end - lateral.start))
+    samples, rate = read_audio(devoiced_wav)
+    assert _band_db(samples, rate, *middle, 50, 400) - _band_db(samples, rate, *start, 50, 400) >= 25.0
+    assert _band_db(samples, rate, *start, 2000, 5000) > _band_db(samples, rate, *middle, 50, 400) - 35.0
+    samples, rate = read_audio(voiced_wav)
+    assert _band_db(samples, rate, *middle, 50, 400) - _band_db(samples, rate, *start, 50, 400) < 15.0
