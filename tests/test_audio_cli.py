@@ -115,18 +115,26 @@ def test_bad_input_gives_one_line_exit_2_and_no_file(tmp_path, args, message):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
 
 
+def _shipped_and_custom_audio(tmp_path, text, formants_rules, *options):
+    """(path, path): `intraoral audio TEXT OPTIONS` with the shipped rules, then with a rules folder
+    whose formants.rules is ``formants_rules`` (the other rule files shipped)."""
+    custom = tmp_path / "custom"
+    custom.mkdir()
+    (custom / "formants.rules").write_text(formants_rules, encoding="utf-8")
+    shipped_wav, custom_wav = tmp_path / "shipped.wav", tmp_path / "custom.wav"
+    assert run_cli("audio", text, *options, "-o", str(shipped_wav)).returncode == 0
+    result = run_cli("audio", text, *options, "--rules", str(custom), "-o", str(custom_wav))
+    assert result.returncode == 0, result.stderr
+    return shipped_wav, custom_wav
+
+
 def test_rules_folder_replaces_the_formant_rules(tmp_path):
     from rules import read_rule_text
 
     shipped = read_rule_text("formants.rules")
     assert "\nɑː   600  900 " in shipped
-    custom = tmp_path / "custom"
-    custom.mkdir()
-    (custom / "formants.rules").write_text(shipped.replace("\nɑː   600  900 ", "\nɑː   600 1400 "), encoding="utf-8")
-    default, changed = tmp_path / "default.wav", tmp_path / "changed.wav"
-    assert run_cli("audio", "mat", "--voice", "formant", "-o", str(default)).returncode == 0
-    result = run_cli("audio", "mat", "--voice", "formant", "--rules", str(custom), "-o", str(changed))
-    assert result.returncode == 0, result.stderr
+    default, changed = _shipped_and_custom_audio(tmp_path, "mat", shipped.replace("\nɑː   600  900 ", "\nɑː   600 1400 "),
+                                                 "--voice", "formant")
     assert default.read_bytes() != changed.read_bytes()
 
 
@@ -151,14 +159,8 @@ def test_f_from_the_cli_has_its_noise_above_1_khz_and_a_flat_bypass_brings_it_ba
     shipped = read_rule_text("formants.rules")
     line = next(l for l in shipped.splitlines() if l.startswith("f "))
     assert "ABH=0" in line
-    flat = tmp_path / "flat"
-    flat.mkdir()
     text = shipped.replace(line, line.replace("ABH=0", "AB=0")).replace(" BHP=1500", "")
-    (flat / "formants.rules").write_text(text, encoding="utf-8")
-    shaped_wav, flat_wav = tmp_path / "shaped.wav", tmp_path / "flat.wav"
-    assert run_cli("audio", "afa", "-o", str(shaped_wav)).returncode == 0
-    result = run_cli("audio", "afa", "--rules", str(flat), "-o", str(flat_wav))
-    assert result.returncode == 0, result.stderr
+    shaped_wav, flat_wav = _shipped_and_custom_audio(tmp_path, "afa", text)
     phone = next(p for p in build_timeline(analyse("afa")).phones if p.phone.rstrip("ː") == "f")
     quarter = 0.25 * (phone.end - phone.start)
     middle = (phone.start + quarter, phone.end - quarter)
@@ -318,14 +320,9 @@ def test_a_liquid_after_an_aspirated_stop_starts_voiceless_from_the_cli(tmp_path
 
     shipped = read_rule_text("formants.rules")
     assert "devoiced_sonorant_ms=20" in shipped
-    voiced = tmp_path / "voiced"
-    voiced.mkdir()
     # a file written before the key existed: it loads, and means no devoicing
-    (voiced / "formants.rules").write_text(shipped.replace("set devoiced_sonorant_ms=20\n", ""), encoding="utf-8")
-    devoiced_wav, voiced_wav = tmp_path / "devoiced.wav", tmp_path / "voiced.wav"
-    assert run_cli("audio", "kla", "-o", str(devoiced_wav)).returncode == 0
-    result = run_cli("audio", "kla", "--rules", str(voiced), "-o", str(voiced_wav))
-    assert result.returncode == 0, result.stderr
+    devoiced_wav, voiced_wav = _shipped_and_custom_audio(tmp_path, "kla",
+                                                         shipped.replace("set devoiced_sonorant_ms=20\n", ""))
     phones = build_timeline(analyse("kla")).phones
     lateral = next(p for p in phones if p.phone.rstrip("ː") == "l")
     start = (lateral.start, lateral.start + 0.015)
