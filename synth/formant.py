@@ -76,9 +76,10 @@ BYPASS_HIGHPASS_DEFAULT_HZ = 1500.0
 DEVOICED_SONORANT_DEFAULT_MS = 0.0
 """devoiced_sonorant_ms where a formants.rules file has none: no devoicing (files written before
 the key existed sound as they did)."""
-DEVOICED_AFTER_ASPIRATION = ("lateral", "trill", "approximant")
-"""Manners of the consonants whose start an aspirated stop before them devoices (Swedish /kl pl tr
-kr pj/: the aspiration runs on through the liquid, [kʰl̥])."""
+DEVOICED_AFTER_ASPIRATION = ("lateral",)
+"""Manners of the consonants whose start an aspirated stop before them devoices (Swedish /kl pl/:
+the aspiration runs on through the lateral, [kʰl̥]). Not /r/: its tract is an alveolar
+constriction, and aspiration through it was heard as a /t/ release (krita -> treta)."""
 _OFF_DB = -60.0
 _SETTING_KEYS = {"AV", "AH", "AF", *PARALLEL_KEYS, "end_F1", "end_F2", "end_F3", "burst", "burst_ms", "vot_ms",
                  "coart", "nasal", "tap", "hf", "sublingual_F3"}
@@ -449,7 +450,7 @@ def _place_sources(keys: _Keyframes, phone: TimedPhone, ac: PhoneAcoustics, rele
         keys.aspiration.add(s + devoiced_s, 0.0)
     else:
         keys.voicing.add(s + src, level)
-    if ac.get("tap") and d > 0.03 and devoiced_s <= 0:  # after an aspirated stop /r/ is a devoiced fricative
+    if ac.get("tap") and d > 0.03:
         keys.voicing.add(s + 0.3 * d, level)
         keys.voicing.add(s + 0.5 * d, ac.get("tap"))
         keys.voicing.add(s + 0.7 * d, level)
@@ -490,7 +491,7 @@ def _place_sources(keys: _Keyframes, phone: TimedPhone, ac: PhoneAcoustics, rele
 
 
 def _devoicing(phones, table, vots, unaspirated, i: int, devoiced_ms: float) -> tuple[float, float]:
-    """(seconds, aspiration dB) of phone ``i``'s devoiced start: a liquid or /j/
+    """(seconds, aspiration dB) of phone ``i``'s devoiced start: a lateral
     (:data:`DEVOICED_AFTER_ASPIRATION`) right after an aspirated voiceless stop keeps that stop's
     aspiration for ``devoiced_ms`` (at most half the phone); else (0, 0)."""
     if i == 0 or devoiced_ms <= 0 or table[i - 1] is None or table[i] is None:

@@ -308,12 +308,12 @@ def test_n_from_the_cli_has_a_murmur_near_the_vowels_level(tmp_path):
     assert level >= -14.0, level
 
 
-def test_a_liquid_after_an_aspirated_stop_starts_voiceless_from_the_cli(tmp_path):
+def test_an_l_after_an_aspirated_stop_starts_voiceless_from_the_cli_an_r_does_not(tmp_path):
     """The aspiration of /k/ runs on into the /l/ of `intraoral audio kla` (devoiced_sonorant_ms of
     formants.rules): /l/'s first 15 ms have at least 25 dB less voicing (below 400 Hz) than its
     middle, with noise at 2-5 kHz no more than 35 dB under that middle; with a rules folder without
     the key the voicing starts with the /l/ (its first 15 ms within 15 dB of its middle, the
-    voicing's onset ramp and the formant transition)."""
+    voicing's onset ramp and the formant transition), as it does with the /r/ of `kra`."""
     from rules import read_rule_text
     from synth.frontend import analyse
     from synth.timing import build_timeline
@@ -331,4 +331,10 @@ def test_a_liquid_after_an_aspirated_stop_starts_voiceless_from_the_cli(tmp_path
     assert _band_db(samples, rate, *middle, 50, 400) - _band_db(samples, rate, *start, 50, 400) >= 25.0
     assert _band_db(samples, rate, *start, 2000, 5000) > _band_db(samples, rate, *middle, 50, 400) - 35.0
     samples, rate = read_audio(voiced_wav)
+    assert _band_db(samples, rate, *middle, 50, 400) - _band_db(samples, rate, *start, 50, 400) < 15.0
+    # /r/ is not devoiced: aspiration through its alveolar constriction was heard as a /t/ release
+    samples, rate, phones = _cli_audio_and_phones(tmp_path, "kra")
+    trill = next(p for p in phones if p.phone.rstrip("ː") == "r")
+    start = (trill.start, trill.start + 0.015)
+    middle = (trill.start + 0.25 * (trill.end - trill.start), trill.end - 0.25 * (trill.end - trill.start))
     assert _band_db(samples, rate, *middle, 50, 400) - _band_db(samples, rate, *start, 50, 400) < 15.0
