@@ -307,7 +307,9 @@ def frication_offset_db(timeline: Timeline, times_s: np.ndarray, constriction_cm
         if phone.phone == phoneset.PAUSE or phoneset.base_symbol(phone.phone) == "h":
             continue
         if phoneset.features(phone.phone).manner == "fricative":
-            inside |= (times_s >= phone.start) & (times_s < phone.end)
+            # the frames start <= t < end, by bisection (times_s ascending): linear in the utterance
+            lo, hi = np.searchsorted(times_s, [phone.start, phone.end], side="left")
+            inside[lo:hi] = True
     return np.where(inside, gate, 0.0)
 
 
