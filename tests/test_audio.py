@@ -239,12 +239,16 @@ def test_voiceless_stop_release_has_burst_and_aspiration_before_voicing():
 
 
 def test_stop_after_s_is_unaspirated_as_in_swedish_sk():
+    from rules.ruleset import default_rules
+
+    # up to 3 ms before an unaspirated release the closure is still silent; an aspirated one is noisy here
+    window_end_s = default_rules().formants.settings["unaspirated_vot_ms"] / 1000.0 + 0.003
+
     def release_level(phones):
         tl = hand_timeline([("x", 1, [(1, phones)])])
         x = formant_voice(tl).astype(float)
         stop = next(p for p in tl.phones if p.phone == "k")
-        # before an unaspirated release the closure is still silent; an aspirated one is noisy here
-        return np.sqrt(np.mean(x[int((stop.end - 0.045) * SR):int((stop.end - 0.02) * SR)] ** 2))
+        return np.sqrt(np.mean(x[int((stop.end - 0.045) * SR):int((stop.end - window_end_s) * SR)] ** 2))
 
     aspirated = release_level([("a", 200), ("k", 130), ("a", 200)])
     after_s = release_level([("a", 200), ("s", 120), ("k", 130), ("a", 200)])
@@ -616,3 +620,16 @@ def test_glottal_pulses_are_periodic_and_equal_at_a_steady_f0():
         assert periods.min() >= 220 and periods.max() <= 221                # 220.5 samples
         peaks = np.array([pulse[a:b].min() for a, b in zip(closures[:-1], closures[1:])])
         assert np.ptp(peaks) < 0.03 * abs(peaks.mean())     # 1.5 %: the half-sample phase of 220.5
+
+
+def test_voiced_velar_stop_has_the_longest_voice_onset_of_the_voiced_stops():
+    """VOT grows as the place moves back (Cho & Ladefoged 1999): /ɡ/ (vot_ms 20) releases at
+    least 8 ms before its end, earlier than /b/ and /d/ (8 and 10 ms); the recogniser heard the
+    shorter /ɡ/ of 12 ms as an approximant more often (lägenhet -> lähenhet)."""
+    from synth.timing import release_times
+
+    vots = {}
+    for stop in ("b", "d", "ɡ"):
+        tl = hand_timeline([("x", 1, [(1, [("a", 200), (stop, 90), ("a", 200)])])])
+        vots[stop] = tl.phones[2].end - release_times(tl)[2]
+    assert vots["ɡ"] >= max(vots["b"], vots["d"]) + 0.008, vots
