@@ -295,6 +295,13 @@ class _OffsetCurve:
         return np.where(level > 0.5, level + np.interp(times_s, self.times_s, self.offset_db), level)
 
 
+def _frames_of(times_s: np.ndarray, phone) -> slice:
+    """The frames of ``times_s`` (ascending, s) with ``phone.start <= t < phone.end``, found by
+    bisection: per-phone work stays proportional to the phone, not the utterance."""
+    lo, hi = np.searchsorted(times_s, [phone.start, phone.end], side="left")
+    return slice(int(lo), int(hi))
+
+
 def frication_offset_db(timeline: Timeline, times_s: np.ndarray, constriction_cm2: np.ndarray) -> np.ndarray:
     """dB added to the frication level of fricatives (not /h/, whose noise is at the glottis) from the
     area of the narrowest constriction at ``times_s``; 0 elsewhere (bursts keep their level)."""
@@ -307,9 +314,7 @@ def frication_offset_db(timeline: Timeline, times_s: np.ndarray, constriction_cm
         if phone.phone == phoneset.PAUSE or phoneset.base_symbol(phone.phone) == "h":
             continue
         if phoneset.features(phone.phone).manner == "fricative":
-            # the frames start <= t < end, by bisection (times_s ascending): linear in the utterance
-            lo, hi = np.searchsorted(times_s, [phone.start, phone.end], side="left")
-            inside[lo:hi] = True
+            inside[_frames_of(times_s, phone)] = True
     return np.where(inside, gate, 0.0)
 
 
@@ -338,14 +343,11 @@ def sublingual_f3(timeline: Timeline, times_s: np.ndarray, formants_hz: np.ndarr
         duration = phone.end - phone.start
         if hz <= 0.0 or duration <= 0.0:
             continue
-        # only the phone's own frames (times_s ascending): the cost stays linear in the utterance
-        lo, hi = np.searchsorted(times_s, [phone.start, phone.end], side="right")
-        if hi > lo and times_s[hi - 1] >= phone.end:
-            hi -= 1
-        t = times_s[lo:hi]
+        frames = _frames_of(times_s, phone)
+        t = times_s[frames]
         here = np.clip(np.minimum(t - phone.start, phone.end - t) / (SUBLINGUAL_RAMP_FRACTION * duration), 0.0, 1.0)
-        target[lo:hi] = np.where(here > weight[lo:hi], hz, target[lo:hi])
-        weight[lo:hi] = np.maximum(weight[lo:hi], here)
+        target[frames] = np.where(here > weight[frames], hz, target[frames])
+        weight[frames] = np.maximum(weight[frames], here)
     out = formants_hz.copy()
     lowered = out[:, 2] * (1.0 - weight) + target * weight
     out[:, 2] = np.where(weight > 0.0, np.maximum(lowered, out[:, 1] + 150.0), out[:, 2])
